@@ -1,0 +1,123 @@
+"""The Color Names (CNnorm) lookup table: locating, loading and fetching it.
+
+The table is third-party data and is never committed. It is found, in order,
+at an explicit path, at ``$UAVTRACK_CN_TABLE``, or in the user cache that
+``uavtrack assets fetch`` fills.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import os
+import urllib.request
+from pathlib import Path
+
+import numpy as np
+
+from .errors import AssetError
+
+CN_TABLE_ENV = "UAVTRACK_CN_TABLE"
+CN_TABLE_SHAPE = (32768, 10)
+CN_TABLE_URL = (
+    "https://github.com/martin-danelljan/ECO/raw/master/feature_extraction/lookup_tables/CNnorm.mat"
+)
+# SHA-256 of the table as little-endian float32, C order, shape (32768, 10).
+CN_TABLE_SHA256 = "b40dfd1fbad9fc9df474d9854f75d4f18984446a719c5d224c8a90105f405142"
+
+
+def cache_path() -> Path:
+    """Where ``uavtrack assets fetch`` stores the table."""
+    root = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(root) / "uavtrack" / "cn_table.npy"
+
+
+def table_digest(table: np.ndarray) -> str:
+    """SHA-256 of a table's float32 little-endian bytes."""
+    return hashlib.sha256(np.ascontiguousarray(table, dtype="<f4").tobytes()).hexdigest()
+
+
+def find_cn_table(path: str | os.PathLike | None = None) -> Path | None:
+    """Resolve the table's location, or None when none is configured or cached."""
+    if path is not None:
+        return Path(path)
+    env = os.environ.get(CN_TABLE_ENV)
+    if env:
+        return Path(env)
+    cached = cache_path()
+    return cached if cached.exists() else None
+
+
+def load_cn_table(path: str | os.PathLike) -> np.ndarray:
+    """Load and check a CNnorm table.
+
+    Parameters
+    ----------
+    path : path-like
+        A ``.npy`` file holding a (32768, 10) array.
+
+    Returns
+    -------
+    ndarray, shape (32768, 10), float32, C-contiguous
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise AssetError(f"Color Names table not found: {p} (set {CN_TABLE_ENV} or run 'uavtrack assets fetch')")
+    try:
+        table = np.load(p, allow_pickle=False)
+    except (ValueError, OSError) as exc:
+        raise AssetError(f"Color Names table {p} is not a readable .npy file: {exc}") from None
+    if table.shape != CN_TABLE_SHAPE or not np.issubdtype(table.dtype, np.floating):
+        raise AssetError(f"Color Names table {p} has shape {table.shape} and dtype {table.dtype}, expected {CN_TABLE_SHAPE} float")
+    return np.ascontiguousarray(table, dtype=np.float32)
+
+
+def table_from_mat(data: bytes) -> np.ndarray:
+    """Extract the (32768, 10) float32 table from the bytes of ``CNnorm.mat``."""
+    from scipy.io import loadmat
+
+    try:
+        mat = loadmat(io.BytesIO(data))
+    except Exception as exc:  # scipy raises several unrelated types for bad files
+        raise AssetError(f"downloaded file is not a MATLAB .mat file: {exc}") from None
+    arrays = [v for k, v in mat.items() if not k.startswith("__") and getattr(v, "shape", None) == CN_TABLE_SHAPE]
+    if not arrays:
+        raise AssetError(f"downloaded .mat holds no {CN_TABLE_SHAPE} array")
+    return np.ascontiguousarray(arrays[0], dtype=np.float32)
+
+
+def fetch_cn_table(dest: str | os.PathLike | None = None, url: str = CN_TABLE_URL,
+                   expected_sha256: str = CN_TABLE_SHA256, timeout_s: float = 60.0) -> Path:
+    """Download CNnorm, verify its digest and store it as ``.npy``.
+
+    Parameters
+    ----------
+    dest : path-like, optional
+        Destination file; defaults to :func:`cache_path`.
+    url : str
+        Source of ``CNnorm.mat`` (``file://`` URLs work too).
+    expected_sha256 : str
+        Digest of the converted float32 table; a mismatch stores nothing.
+    timeout_s : float
+        Network timeout in seconds.
+
+    Returns
+    -------
+    Path
+        Where the verified table was written.
+    """
+    target = Path(dest) if dest is not None else cache_path()
+    try:
+        with urllib.request.urlopen(url, timeout=timeout_s) as response:
+            data = response.read()
+    except OSError as exc:
+        raise AssetError(f"cannot download the Color Names table from {url}: {exc}") from None
+    table = table_from_mat(data)
+    digest = table_digest(table)
+    if digest != expected_sha256:
+        raise AssetError(f"Color Names table from {url} has SHA-256 {digest}, expected {expected_sha256}; nothing stored")
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_suffix(".tmp.npy")
+    np.save(tmp, table)
+    os.replace(tmp, target)
+    return target

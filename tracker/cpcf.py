@@ -1,0 +1,198 @@
+"""The CPCF tracker (Fu et al., IROS 2020) and its SRDCF-style baseline."""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import cv2
+import numpy as np
+from scipy import fft as sfft
+
+from .color_names import find_cn_table, load_cn_table
+from .errors import AssetError
+from .features import FeatureExtractor, FeatureLayout
+from .frames import FrameGuard, check_box
+from .params import CPCFParams
+from .patches import extract_patch
+from .peak import (centred_response, psrm, round_half_away, shifted_response, signed_frequencies,
+                   subcell_peak)
+from .result import TrackResult
+from .scale import ScaleFilter
+from .solver import PaperSolver, ReferenceSolver, make_setup
+
+_CN_MISSING_WARNED = False
+
+
+def _warn_cn_missing(reason: str) -> None:
+    global _CN_MISSING_WARNED
+    if not _CN_MISSING_WARNED:
+        warnings.warn(f"Color Names table unavailable ({reason}); CPCF runs on gray + fHOG only",
+                      RuntimeWarning, stacklevel=3)
+        _CN_MISSING_WARNED = True
+
+
+def resolve_cn_table(cn_table) -> np.ndarray | None:
+    """Turn the ``cn_table`` argument into an array, or None when unavailable.
+
+    ``"auto"`` looks up ``$UAVTRACK_CN_TABLE`` and the user cache and warns
+    once if neither exists; a path must exist; None disables CN.
+    """
+    if cn_table is None:
+        return None
+    if isinstance(cn_table, np.ndarray):
+        return np.ascontiguousarray(cn_table, dtype=np.float32)
+    if isinstance(cn_table, str) and cn_table == "auto":
+        path = find_cn_table()
+        if path is None:
+            _warn_cn_missing("set UAVTRACK_CN_TABLE or run 'uavtrack assets fetch'")
+            return None
+        return load_cn_table(path)
+    return load_cn_table(cn_table)
+
+
+class CPCFTracker:
+    """Consistency-pursued correlation filter tracker.
+
+    Parameters
+    ----------
+    params : CPCFParams
+        Reference defaults unless changed.
+    cn_table : ndarray, path, "auto" or None
+        Color Names table (see :func:`resolve_cn_table`).
+    name : str
+        Registry name, reported in results.
+    """
+
+    def __init__(self, params: CPCFParams = CPCFParams(), cn_table="auto", name: str = "cpcf") -> None:
+        self.params = params
+        self.name = name
+        self._cn_table = resolve_cn_table(cn_table) if params.use_color_names else None
+        self._guard = FrameGuard()
+        self.features: list[str] = []
+
+    # ------------------------------------------------------------------ set-up
+    def initialize(self, frame: np.ndarray, box) -> TrackResult:
+        """Start tracking ``box`` (x, y, w, h, 1-based) in ``frame`` (uint8 BGR or gray)."""
+        p = self.params
+        frame = self._guard.start(frame)
+        x, y, w, h = check_box(box, frame.shape[:2])
+        self._is_color = frame.ndim == 3 and frame.shape[2] == 3 and not np.array_equal(frame[..., 2], frame[..., 1])
+        image = self._to_working(frame)
+
+        self.pos = np.array([y + (h - 1) / 2.0, x + (w - 1) / 2.0])
+        target_hw = np.array([h, w], np.float64)
+        search_area = float(np.prod(target_hw * p.search_area_scale))
+        if search_area > p.max_image_sample_size:
+            self.scale = math.sqrt(search_area / p.max_image_sample_size)
+        elif search_area < p.min_image_sample_size:
+            self.scale = math.sqrt(search_area / p.min_image_sample_size)
+        else:
+            self.scale = 1.0
+        self._scale0 = self.scale
+        self.base_hw = target_hw / self.scale
+        cell = p.cell_size
+        side = math.sqrt(float(np.prod(self.base_hw * p.search_area_scale)))
+        self.sample_side = int(max(round_half_away(side / cell), 2) * cell)
+        n = self.sample_side // cell
+
+        use_cn = p.use_color_names and self._is_color and self._cn_table is not None
+        if p.use_color_names and self._is_color and self._cn_table is None:
+            _warn_cn_missing("no table given")
+        self.layout = FeatureLayout(gray=p.use_gray, fhog=p.use_fhog, color_names=use_cn)
+        self.features = self.layout.names
+        self._extractor = FeatureExtractor(self.layout, self._cn_table if use_cn else None, cell)
+        self._feat = self._extractor.allocate(self.sample_side)
+        self._cos = (np.hanning(n)[:, None] * np.hanning(n)[None, :]).astype(np.float32)
+
+        freqs = signed_frequencies(n)
+        self._ky = freqs
+        self._kx = freqs
+        sigma = math.sqrt(math.floor(self.base_hw[1] / cell) * math.floor(self.base_hw[0] / cell)) * p.output_sigma_factor
+        label = np.exp(-0.5 * (freqs[:, None] ** 2 + freqs[None, :] ** 2) / sigma**2)
+        reg = np.full((n, n), p.reg_window_max)
+        box_cells = np.floor(self.base_hw / cell).astype(int)
+        r0, c0 = n // 2 - box_cells[0] // 2, n // 2 - box_cells[1] // 2
+        reg[max(r0, 0):max(r0 + box_cells[0], 0), max(c0, 0):max(c0 + box_cells[1], 0)] = p.reg_window_min
+        setup = make_setup(label, reg, p.gamma, p.admm_mu_init, p.admm_mu_scale, p.admm_mu_max, p.admm_iterations)
+        solver_cls = ReferenceSolver if p.variant == "reference" else PaperSolver
+        self._solver = solver_cls(setup, self.layout.channels)
+
+        self._scale_filter = ScaleFilter(
+            target_hw, self.base_hw, self.sample_side, image.shape[:2], n_scales=p.number_of_scales,
+            step=p.scale_step, sigma_factor=p.scale_sigma_factor, learning_rate=p.scale_learning_rate,
+            model_max_area=p.scale_model_max_area, lam=p.scale_lambda, cell=cell)
+
+        self._model_xf = None
+        self._train(image, None, 0.0)
+        self._scale_filter.update_model(image, self.pos, self.scale)
+        return TrackResult(box=self._box(), score=float("nan"), scale=1.0)
+
+    # --------------------------------------------------------------- per frame
+    def update(self, frame: np.ndarray) -> TrackResult:
+        """Track one frame; returns the new box, PSRM, response maps and h_k."""
+        p = self.params
+        image = self._to_working(self._guard.check(frame))
+
+        sample_pos = np.array([round_half_away(v) for v in self.pos])
+        xtf = self._sample_spectrum(image, sample_pos)
+        scores = np.einsum("dhw,dhw->hw", np.conj(self._filter), xtf)
+        response = sfft.irfft2(scores, s=self._feat.shape[1:], workers=1).astype(np.float64)
+        dy, dx = subcell_peak(response, self._ky, self._kx, p.newton_iterations)
+        self.pos = sample_pos + np.array([dy, dx]) * p.cell_size * self.scale
+
+        if p.variant == "reference":
+            consistency_map = shifted_response(response)
+            solver_input = consistency_map
+        else:
+            centred = centred_response(response)
+            consistency_map = np.fft.fftshift(centred)
+            solver_input = sfft.rfft2(centred, workers=1)
+        score = psrm(consistency_map, p.psrm_main_lobe_rate, p.psrm_peak_weight)
+        h_k = self._dynamic_factor(score)
+
+        self.scale = self._scale_filter.detect(image, self.pos, self.scale)
+        self._train(image, solver_input, h_k)
+        self._scale_filter.update_model(image, self.pos, self.scale)
+        return TrackResult(box=self._box(), score=float(score), response=np.fft.fftshift(response).astype(np.float32),
+                           shifted_response=consistency_map.astype(np.float32), h_k=h_k,
+                           scale=float(self.scale / self._scale0))
+
+    # ----------------------------------------------------------------- helpers
+    def _to_working(self, frame: np.ndarray) -> np.ndarray:
+        if frame.ndim == 2:
+            return frame[:, :, None]
+        if not self._is_color:
+            return np.ascontiguousarray(frame[:, :, :1])
+        return cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)
+
+    def _sample_spectrum(self, image: np.ndarray, pos_yx) -> np.ndarray:
+        sz = int(round_half_away(self.sample_side * self.scale))
+        patch = extract_patch(image, pos_yx, (sz, sz), (self.sample_side, self.sample_side))
+        self._extractor.compute(patch, self._feat)
+        self._feat *= self._cos
+        return sfft.rfft2(self._feat, workers=1)
+
+    def _dynamic_factor(self, score: float) -> float:
+        p = self.params
+        if not p.dynamic_label:
+            return 1.0
+        clamped = min(max(score, 0.0), p.psrm_clamp) if math.isfinite(score) else 0.0
+        return p.h_min + clamped / p.psrm_clamp * (p.h_max - p.h_min)
+
+    def _train(self, image: np.ndarray, solver_input, h_k: float) -> None:
+        sample_pos = np.array([round_half_away(v) for v in self.pos])
+        xlf = self._sample_spectrum(image, sample_pos)
+        if self._model_xf is None:
+            self._model_xf = xlf
+        else:
+            lr = np.float32(self.params.learning_rate)
+            self._model_xf = (1 - lr) * self._model_xf + lr * xlf
+        self._filter = self._solver.solve(self._model_xf, solver_input, h_k)
+
+    def _box(self) -> tuple[float, float, float, float]:
+        h, w = self.base_hw * self.scale
+        box = (self.pos[1] - (w - 1) / 2.0, self.pos[0] - (h - 1) / 2.0, w, h)
+        if self.params.round_output_box:
+            box = tuple(round_half_away(v) for v in box)
+        return tuple(float(v) for v in box)

@@ -1,0 +1,123 @@
+"""CPCF's feature block: gray, fHOG and Color Names, all at cell size 4.
+
+Channel order is gray (1), fHOG (31), CN (10). On gray frames CN is dropped.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from .fhog import FHOG_CHANNELS, _fhog_into
+
+# MATLAB rgb2gray weights, as the reference uses them.
+_GRAY_R, _GRAY_G, _GRAY_B = 0.298936021293775, 0.587043074451121, 0.114020904255103
+
+
+@njit(cache=True)
+def _gray_cells_into(patch, cell, out):
+    """Mean of (luminance/255 - 0.5) per cell; patch (H, W, C) uint8 RGB or C=1."""
+    hb = patch.shape[0] // cell
+    wb = patch.shape[1] // cell
+    color = patch.shape[2] == 3
+    inv = 1.0 / (cell * cell * 255.0)
+    for cy in range(hb):
+        for cx in range(wb):
+            acc = 0.0
+            for y in range(cy * cell, cy * cell + cell):
+                for x in range(cx * cell, cx * cell + cell):
+                    if color:
+                        acc += (_GRAY_R * patch[y, x, 0] + _GRAY_G * patch[y, x, 1]
+                                + _GRAY_B * patch[y, x, 2])
+                    else:
+                        acc += patch[y, x, 0]
+            out[cy, cx] = acc * inv - 0.5
+
+
+@njit(cache=True)
+def _cn_cells_into(patch, table, cell, out):
+    """Mean CNnorm vector per cell; patch (H, W, 3) uint8 RGB, out (10, hb, wb)."""
+    hb = patch.shape[0] // cell
+    wb = patch.shape[1] // cell
+    n = table.shape[1]
+    acc = np.zeros(n, np.float64)
+    inv = 1.0 / (cell * cell)
+    for cy in range(hb):
+        for cx in range(wb):
+            acc[:] = 0.0
+            for y in range(cy * cell, cy * cell + cell):
+                for x in range(cx * cell, cx * cell + cell):
+                    idx = (patch[y, x, 0] // 8) + 32 * (patch[y, x, 1] // 8) + 1024 * (patch[y, x, 2] // 8)
+                    for k in range(n):
+                        acc[k] += table[idx, k]
+            for k in range(n):
+                out[k, cy, cx] = acc[k] * inv
+
+
+@njit(cache=True)
+def _features_into(patch, table, cell, use_gray, use_fhog, use_cn, out):
+    c = 0
+    if use_gray:
+        _gray_cells_into(patch, cell, out[0])
+        c = 1
+    if use_fhog:
+        _fhog_into(patch, cell, out[c:c + FHOG_CHANNELS])
+        c += FHOG_CHANNELS
+    if use_cn:
+        _cn_cells_into(patch, table, cell, out[c:])
+
+
+@dataclass(frozen=True)
+class FeatureLayout:
+    """Which feature groups are on, and how many channels they give."""
+
+    gray: bool
+    fhog: bool
+    color_names: bool
+
+    @property
+    def channels(self) -> int:
+        return int(self.gray) + FHOG_CHANNELS * int(self.fhog) + 10 * int(self.color_names)
+
+    @property
+    def names(self) -> list[str]:
+        return [n for n, on in (("gray", self.gray), ("fhog", self.fhog), ("cn", self.color_names)) if on]
+
+
+class FeatureExtractor:
+    """Computes the feature block of square patches into a preallocated buffer.
+
+    Parameters
+    ----------
+    layout : FeatureLayout
+    cn_table : ndarray, shape (32768, 10), float32, or None
+        Required when ``layout.color_names`` is on.
+    cell : int
+        Cell side in pixels.
+    """
+
+    def __init__(self, layout: FeatureLayout, cn_table: np.ndarray | None, cell: int) -> None:
+        if layout.color_names and cn_table is None:
+            raise ValueError("Color Names features need a table")
+        self.layout = layout
+        self.cell = cell
+        self._table = cn_table if cn_table is not None else np.zeros((1, 10), np.float32)
+
+    def allocate(self, side_px: int) -> np.ndarray:
+        """Buffer for one ``side_px``-square patch: shape (D, side/cell, side/cell), float32."""
+        n = side_px // self.cell
+        return np.empty((self.layout.channels, n, n), np.float32)
+
+    def compute(self, patch: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """Fill ``out`` with the features of ``patch``.
+
+        Parameters
+        ----------
+        patch : ndarray, shape (S, S, 3) RGB or (S, S, 1), uint8
+        out : ndarray, shape (D, S/cell, S/cell), float32
+        """
+        lay = self.layout
+        _features_into(patch, self._table, self.cell, lay.gray, lay.fhog, lay.color_names, out)
+        return out

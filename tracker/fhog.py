@@ -1,0 +1,228 @@
+"""Felzenszwalb 31-channel HOG, as computed by Dollár's toolbox (``fhog``).
+
+The kernels follow the toolbox step by step (gradient, 18-bin hard orientation
+voting with bilinear spatial interpolation, 2x2 block normalisation, clipping
+and the 4 texture channels) so that CPCF sees the features its authors used.
+The toolbox's approximate square roots and acos table are replaced by exact
+ones, which moves values by about 1e-4 and flips rare bin-edge pixels.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+FHOG_CHANNELS = 31
+_N_ORIENT = 9
+_CLIP = 0.2
+_TEXTURE_WEIGHT = 0.2357
+
+
+@njit(cache=True, fastmath=False)
+def _fhog_into(image, cell, out):
+    """Write the fHOG of ``image`` into ``out``.
+
+    Parameters
+    ----------
+    image : ndarray, shape (H, W, C), uint8
+        Pixel values 0-255; with C > 1 the channel of largest gradient wins.
+    cell : int
+        Cell side in pixels.
+    out : ndarray, shape (31, H // cell, W // cell), float32
+        Destination, channels first.
+    """
+    h, w, n_ch = image.shape
+    hb = h // cell
+    wb = w // cell
+    n_bins = 2 * _N_ORIENT
+    mag = np.empty((h, w), np.float32)
+    ori = np.empty((h, w), np.int64)
+    bin_scale = n_bins / (2.0 * math.pi)
+    for y in range(h):
+        y_lo = y - 1 if y > 0 else 0
+        y_hi = y + 1 if y < h - 1 else h - 1
+        ry = 0.5 if (y > 0 and y < h - 1) else 1.0
+        for x in range(w):
+            x_lo = x - 1 if x > 0 else 0
+            x_hi = x + 1 if x < w - 1 else w - 1
+            rx = 0.5 if (x > 0 and x < w - 1) else 1.0
+            best = -1.0
+            best_gx = 0.0
+            best_gy = 0.0
+            for c in range(n_ch):
+                gx = (np.float32(image[y, x_hi, c]) - np.float32(image[y, x_lo, c])) * rx
+                gy = (np.float32(image[y_hi, x, c]) - np.float32(image[y_lo, x, c])) * ry
+                m2 = gx * gx + gy * gy
+                if m2 > best:
+                    best = m2
+                    best_gx = gx
+                    best_gy = gy
+            mag[y, x] = math.sqrt(best) / (cell * cell)
+            theta = math.atan2(best_gy, best_gx)
+            if theta < 0.0:
+                theta += 2.0 * math.pi
+            b = int(theta * bin_scale + 0.5)
+            if b >= n_bins:
+                b = 0
+            ori[y, x] = b
+
+    hist = np.zeros((n_bins, hb, wb), np.float32)
+    inv_cell = 1.0 / cell
+    for x in range(wb * cell):
+        xb = (x + 0.5) * inv_cell - 0.5
+        xb0 = int(math.floor(xb)) if xb >= 0.0 else -1
+        xd = xb - xb0
+        has_left = xb0 >= 0
+        has_right = xb0 < wb - 1
+        for y in range(hb * cell):
+            yb = (y + 0.5) * inv_cell - 0.5
+            yb0 = int(math.floor(yb)) if yb >= 0.0 else -1
+            yd = yb - yb0
+            has_top = yb0 >= 0
+            has_bottom = yb0 < hb - 1
+            m = mag[y, x]
+            o = ori[y, x]
+            if has_left and has_top:
+                hist[o, yb0, xb0] += (1.0 - xd) * (1.0 - yd) * m
+            if has_left and has_bottom:
+                hist[o, yb0 + 1, xb0] += (1.0 - xd) * yd * m
+            if has_right and has_top:
+                hist[o, yb0, xb0 + 1] += xd * (1.0 - yd) * m
+            if has_right and has_bottom:
+                hist[o, yb0 + 1, xb0 + 1] += xd * yd * m
+
+    # Border cells collect 7/8 of an interior cell's weight.
+    edge = np.float32(8.0 / 7.0)
+    for o in range(n_bins):
+        for y in range(hb):
+            hist[o, y, 0] *= edge
+            hist[o, y, wb - 1] *= edge
+        for x in range(wb):
+            hist[o, 0, x] *= edge
+            hist[o, hb - 1, x] *= edge
+
+    energy = np.zeros((hb, wb), np.float64)
+    for o in range(_N_ORIENT):
+        for y in range(hb):
+            for x in range(wb):
+                v = hist[o, y, x] + hist[o + _N_ORIENT, y, x]
+                energy[y, x] += v * v
+
+    # norm[i + 1, j + 1] belongs to the 2x2 block whose top-left cell is (i, j).
+    eps = 1e-4 / 4.0 / cell ** 4
+    norm = np.zeros((hb + 1, wb + 1), np.float64)
+    for i in range(hb - 1):
+        for j in range(wb - 1):
+            s = energy[i, j] + energy[i + 1, j] + energy[i, j + 1] + energy[i + 1, j + 1]
+            norm[i + 1, j + 1] = 1.0 / math.sqrt(s + eps)
+    for i in range(1, hb):
+        norm[i, 0] = norm[i, 1]
+        norm[i, wb] = norm[i, wb - 1]
+    for j in range(wb + 1):
+        norm[0, j] = norm[1, j]
+        norm[hb, j] = norm[hb - 1, j]
+
+    for c in range(FHOG_CHANNELS):
+        for y in range(hb):
+            for x in range(wb):
+                out[c, y, x] = 0.0
+    for y in range(hb):
+        for x in range(wb):
+            n0 = norm[y + 1, x + 1]
+            n1 = norm[y, x + 1]
+            n2 = norm[y + 1, x]
+            n3 = norm[y, x]
+            t0 = 0.0
+            t1 = 0.0
+            t2 = 0.0
+            t3 = 0.0
+            for o in range(n_bins):
+                r = hist[o, y, x]
+                a0 = min(r * n0, _CLIP)
+                a1 = min(r * n1, _CLIP)
+                a2 = min(r * n2, _CLIP)
+                a3 = min(r * n3, _CLIP)
+                out[o, y, x] = 0.5 * (a0 + a1 + a2 + a3)
+                t0 += a0
+                t1 += a1
+                t2 += a2
+                t3 += a3
+            for o in range(_N_ORIENT):
+                r = hist[o, y, x] + hist[o + _N_ORIENT, y, x]
+                out[n_bins + o, y, x] = 0.5 * (
+                    min(r * n0, _CLIP) + min(r * n1, _CLIP) + min(r * n2, _CLIP) + min(r * n3, _CLIP)
+                )
+            base = n_bins + _N_ORIENT
+            out[base, y, x] = _TEXTURE_WEIGHT * t0
+            out[base + 1, y, x] = _TEXTURE_WEIGHT * t1
+            out[base + 2, y, x] = _TEXTURE_WEIGHT * t2
+            out[base + 3, y, x] = _TEXTURE_WEIGHT * t3
+
+
+@njit(cache=True)
+def _fhog_batch_into(images, cell, out):
+    for i in range(images.shape[0]):
+        _fhog_into(images[i], cell, out[i])
+
+
+def _as_hwc(image: np.ndarray) -> np.ndarray:
+    if image.ndim == 2:
+        return image[:, :, None]
+    return image
+
+
+def fhog_channels_first(image: np.ndarray, cell: int = 4, out: np.ndarray | None = None) -> np.ndarray:
+    """fHOG of one patch, channels first.
+
+    Parameters
+    ----------
+    image : ndarray, shape (H, W) or (H, W, C), uint8
+        Patch with values 0-255. Colour order only matters for gradient ties.
+    cell : int
+        Cell side in pixels (CPCF uses 4).
+    out : ndarray, shape (31, H // cell, W // cell), float32, optional
+        Preallocated destination.
+
+    Returns
+    -------
+    ndarray, shape (31, H // cell, W // cell), float32
+    """
+    img = np.ascontiguousarray(_as_hwc(image), dtype=np.uint8)
+    shape = (FHOG_CHANNELS, img.shape[0] // cell, img.shape[1] // cell)
+    if out is None:
+        out = np.empty(shape, np.float32)
+    _fhog_into(img, cell, out)
+    return out
+
+
+def fhog(image: np.ndarray, cell: int = 4) -> np.ndarray:
+    """fHOG of one patch in the toolbox's layout.
+
+    Parameters
+    ----------
+    image : ndarray, shape (H, W) or (H, W, C), uint8
+    cell : int
+        Cell side in pixels.
+
+    Returns
+    -------
+    ndarray, shape (H // cell, W // cell, 31), float32
+        Channels 0-17 contrast-sensitive, 18-26 insensitive, 27-30 texture.
+    """
+    return np.ascontiguousarray(fhog_channels_first(image, cell).transpose(1, 2, 0))
+
+
+def fhog_batch(images: np.ndarray, cell: int, out: np.ndarray) -> np.ndarray:
+    """fHOG of N equally sized patches in one call.
+
+    Parameters
+    ----------
+    images : ndarray, shape (N, H, W, C), uint8
+    cell : int
+    out : ndarray, shape (N, 31, H // cell, W // cell), float32
+        Preallocated destination, returned.
+    """
+    _fhog_batch_into(images, cell, out)
+    return out

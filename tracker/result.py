@@ -1,0 +1,39 @@
+"""The value every tracker returns per frame."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrackResult:
+    """One frame's tracking output.
+
+    Attributes
+    ----------
+    box : tuple of float
+        (x, y, w, h) in pixels, in the same convention as the init box
+        (1-based for UAV123 data).
+    score : float
+        Confidence; the unclamped PSRM for CPCF/SRDCF, NaN when the tracker
+        gives none.
+    response : ndarray, shape (Hc, Wc), float32, or None
+        Detection response at feature resolution, fftshifted so that zero
+        displacement is at the centre. None on the first frame and for
+        trackers without one.
+    shifted_response : ndarray, shape (Hc, Wc), float32, or None
+        CPCF's shifted map M (R_k[Δτ]) used by the consistency term.
+    h_k : float or None
+        CPCF's dynamic label factor used for this frame's training.
+    scale : float
+        Current scale factor relative to the initial box (1.0 if unknown).
+    """
+
+    box: tuple[float, float, float, float]
+    score: float = float("nan")
+    response: np.ndarray | None = None
+    shifted_response: np.ndarray | None = None
+    h_k: float | None = None
+    scale: float = 1.0

@@ -1,0 +1,92 @@
+"""DSST-style one-dimensional scale filter over fHOG samples."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .fhog import FHOG_CHANNELS, fhog_batch
+from .patches import extract_patch
+
+# Scale samples need at least one 2x2 block of fHOG cells to have a norm.
+_MIN_MODEL_CELLS = 2
+
+
+class ScaleFilter:
+    """33-scale correlation filter that estimates the target's scale change.
+
+    Parameters
+    ----------
+    init_target_hw : (float, float)
+        Initial target size in pixels.
+    base_target_hw : (float, float)
+        Target size at scale factor 1, in pixels.
+    sample_side : int
+        Translation sample side at scale 1, in pixels.
+    frame_hw : (int, int)
+        Frame size in pixels.
+    n_scales, step, sigma_factor, learning_rate, model_max_area, lam, cell
+        See :class:`tracker.params.CPCFParams`.
+    """
+
+    def __init__(self, init_target_hw, base_target_hw, sample_side, frame_hw, *, n_scales: int,
+                 step: float, sigma_factor: float, learning_rate: float, model_max_area: float,
+                 lam: float, cell: int) -> None:
+        centre = math.ceil(n_scales / 2)
+        exps = centre - np.arange(1, n_scales + 1)
+        self.factors = step ** exps.astype(np.float64)
+        sigma = math.sqrt(n_scales) * sigma_factor
+        label = np.exp(-0.5 * (np.arange(1, n_scales + 1) - centre) ** 2 / sigma**2)
+        self._label_f = np.fft.fft(label)
+        self._window = np.hanning(n_scales).astype(np.float32)
+        area = float(init_target_hw[0] * init_target_hw[1])
+        factor = min(1.0, math.sqrt(model_max_area / area))
+        min_px = _MIN_MODEL_CELLS * cell
+        self.model_hw = (max(int(math.floor(init_target_hw[0] * factor)), min_px),
+                         max(int(math.floor(init_target_hw[1] * factor)), min_px))
+        self.base_hw = np.asarray(base_target_hw, np.float64)
+        self.min_factor = step ** math.ceil(math.log(max(5.0 / sample_side, 5.0 / sample_side)) / math.log(step))
+        ratio = min(frame_hw[0] / self.base_hw[0], frame_hw[1] / self.base_hw[1])
+        self.max_factor = step ** math.floor(math.log(ratio) / math.log(step))
+        self._lr = learning_rate
+        self._lam = lam
+        self._cell = cell
+        mh, mw = self.model_hw
+        self._patches: np.ndarray | None = None
+        self._hog = np.empty((n_scales, FHOG_CHANNELS, mh // cell, mw // cell), np.float32)
+        self._num: np.ndarray | None = None
+        self._den: np.ndarray | None = None
+
+    def _sample(self, image: np.ndarray, pos_yx, scale: float) -> np.ndarray:
+        """Windowed scale sample spectrum, shape (n_scales, F), complex."""
+        n = self.factors.size
+        if self._patches is None or self._patches.shape[-1] != image.shape[2]:
+            self._patches = np.empty((n,) + self.model_hw + (image.shape[2],), np.uint8)
+        for s in range(n):
+            size = np.floor(self.base_hw * (scale * self.factors[s]))
+            self._patches[s] = extract_patch(image, pos_yx, (int(size[0]), int(size[1])), self.model_hw)
+        fhog_batch(self._patches, self._cell, self._hog)
+        xs = self._hog.reshape(n, -1) * self._window[:, None]
+        return np.fft.fft(xs, axis=0)
+
+    def update_model(self, image: np.ndarray, pos_yx, scale: float) -> None:
+        """Blend a new sample at ``pos``/``scale`` into the filter (replace on first call)."""
+        xsf = self._sample(image, pos_yx, scale)
+        num = self._label_f[:, None] * np.conj(xsf)
+        den = np.sum(xsf.real**2 + xsf.imag**2, axis=1)
+        if self._num is None:
+            self._num, self._den = num, den
+        else:
+            self._num = (1 - self._lr) * self._num + self._lr * num
+            self._den = (1 - self._lr) * self._den + self._lr * den
+
+    def detect(self, image: np.ndarray, pos_yx, scale: float) -> float:
+        """Return the new scale factor, clamped to the admissible range."""
+        xsf = self._sample(image, pos_yx, scale)
+        resp = np.real(np.fft.ifft(np.sum(self._num * xsf, axis=1) / (self._den + self._lam)))
+        if not np.all(np.isfinite(resp)) or resp.max() - resp.min() <= 1e-12 * max(abs(resp.max()), 1e-30):
+            new = scale  # a flat response carries no scale information
+        else:
+            new = scale * self.factors[int(np.argmax(resp))]
+        return float(min(max(new, self.min_factor), self.max_factor))

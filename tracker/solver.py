@@ -1,0 +1,216 @@
+"""CPCF's filter solvers, in the half (rfft2) spectrum.
+
+Every spectrum here has shape (..., H, W//2 + 1): features are real, so
+their spectra are Hermitian, and the detection response only depends on the
+Hermitian part of the filter. Both solvers therefore carry Hermitian parts
+only, which is exact for everything the tracker reads.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import fft as sfft
+
+
+@dataclass(frozen=True)
+class SolverSetup:
+    """Frame-independent solver inputs, built once at initialisation.
+
+    Attributes
+    ----------
+    label_f : ndarray, shape (H, W), float64
+        DFT of the Gaussian label (real: the label is symmetric).
+    reg_sq : ndarray, shape (H, W), float64
+        Squared spatial regularisation window s**2.
+    mus : tuple of float
+        ADMM penalty per iteration.
+    gamma : float
+        Consistency weight.
+    """
+
+    label_f: np.ndarray
+    reg_sq: np.ndarray
+    mus: tuple[float, ...]
+    gamma: float
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.label_f.shape
+
+    @property
+    def half_width(self) -> int:
+        return self.label_f.shape[1] // 2 + 1
+
+
+def negated_index(a: np.ndarray) -> np.ndarray:
+    """a[(-i) mod H, (-j) mod W] over the last two axes."""
+    return np.roll(a[..., ::-1, ::-1], 1, axis=(-2, -1))
+
+
+def full_from_half_symmetric(half: np.ndarray, width: int) -> np.ndarray:
+    """Expand a real, k -> -k symmetric map from its rfft half, shape (H, W)."""
+    full = np.empty(half.shape[:-1] + (width,), dtype=half.dtype)
+    wr = half.shape[-1]
+    full[..., :wr] = half
+    if width > wr:
+        mirrored = negated_index(np.concatenate([half, np.zeros(half.shape[:-1] + (width - wr,), half.dtype)], axis=-1))
+        full[..., wr:] = mirrored[..., wr:]
+    return full
+
+
+class _Projection:
+    """The w-step: spectrum -> real filter / (s^2 + mu) -> spectrum, per channel."""
+
+    def __init__(self, setup: SolverSetup, channels: int) -> None:
+        self.shape = setup.shape
+        self.inv_reg = {mu: (1.0 / (setup.reg_sq + mu)).astype(np.float32) for mu in set(setup.mus)}
+        self._spatial = np.empty((channels,) + self.shape, np.float32)
+
+    def __call__(self, spectrum: np.ndarray, mu: float) -> np.ndarray:
+        spatial = sfft.irfft2(spectrum, s=self.shape, workers=1, overwrite_x=False)
+        np.multiply(spatial, self.inv_reg[mu], out=self._spatial)
+        return sfft.rfft2(self._spatial, workers=1)
+
+
+class ReferenceSolver:
+    """The authors' solver as coded, in closed form.
+
+    The reference freezes A, B, C and the u/f sums before its ADMM loop, so
+    iteration k's filter is g_k = P/mu_k + f_{k-1} - u_{k-1}/mu_k with one
+    frozen P. With the default two iterations this is g = 1.1 * f_1.
+    M enters as a spatial map used as a per-frequency weight (not a DFT).
+    """
+
+    def __init__(self, setup: SolverSetup, channels: int) -> None:
+        self.setup = setup
+        h, w = setup.shape
+        self._area = float(h * w)
+        self._project = _Projection(setup, channels)
+        self._label_sq = setup.label_f**2
+
+    def solve(self, model_xf: np.ndarray, shifted_map: np.ndarray | None, h_k: float) -> np.ndarray:
+        """Train the filter.
+
+        Parameters
+        ----------
+        model_xf : ndarray, shape (D, H, W//2+1), complex64
+            Appearance model spectrum.
+        shifted_map : ndarray, shape (H, W), or None
+            The shifted response M; None on the first frame (M = 0).
+        h_k : float
+            Dynamic label factor (0 on the first frame).
+
+        Returns
+        -------
+        ndarray, shape (D, H, W//2+1), complex64
+            Hermitian part of the filter spectrum g used for detection.
+        """
+        st = self.setup
+        h, w = st.shape
+        wr = st.half_width
+        sxx = np.einsum("dhw,dhw->hw", model_xf.real, model_xf.real) + np.einsum(
+            "dhw,dhw->hw", model_xf.imag, model_xf.imag)
+        sxx_full = full_from_half_symmetric(sxx.astype(np.float64), w)
+        mu0 = st.mus[0]
+        if shifted_map is None or st.gamma == 0.0:
+            a = np.full((h, w), mu0)
+            numer = st.label_f
+        else:
+            m = shifted_map.astype(np.float64)
+            a = mu0 / (1.0 + st.gamma * m * m)
+            numer = st.label_f + st.gamma * self._area * (h_k * self._label_sq) * m
+        q = numer * a / (sxx_full + self._area * a)
+        q_herm = 0.5 * (q + negated_index(q))[:, :wr]
+        p = model_xf * q_herm.astype(np.float32)
+        g = p
+        f = np.zeros_like(p)
+        u = np.zeros_like(p)
+        last = len(st.mus) - 1
+        for k, mu in enumerate(st.mus):
+            g = p if k == 0 else p * np.float32(1.0 / mu) + f - u * np.float32(1.0 / mu)
+            if k == last:
+                break
+            f = self._project(mu * g + u, mu)
+            u = u + np.float32(mu) * (g - f)
+        return g.astype(np.complex64, copy=False)
+
+
+class PaperSolver:
+    """ADMM on the paper's objective with every term refreshed per iteration.
+
+    Per frequency, with a = x_model(n) and c = 1 + gamma |r(n)|^2, the g-step
+    solves (c a a^H + T nu I) g = a (y + gamma conj(r) l) - T zeta + T nu w by
+    Sherman-Morrison; r is the DFT of the detection response with its peak
+    moved to (0, 0), and l = h_k |y|^2 the dynamic label.
+    """
+
+    def __init__(self, setup: SolverSetup, channels: int) -> None:
+        self.setup = setup
+        h, w = setup.shape
+        self._area = float(h * w)
+        self._project = _Projection(setup, channels)
+        wr = setup.half_width
+        self._label_half = setup.label_f[:, :wr].astype(np.float32)
+        self._label_sq_half = (setup.label_f[:, :wr] ** 2).astype(np.float32)
+
+    def solve(self, model_xf: np.ndarray, response_f: np.ndarray | None, h_k: float) -> np.ndarray:
+        """Train the filter.
+
+        Parameters
+        ----------
+        model_xf : ndarray, shape (D, H, W//2+1), complex64
+        response_f : ndarray, shape (H, W//2+1), complex, or None
+            rfft2 of the peak-centred detection response; None on frame 1.
+        h_k : float
+
+        Returns
+        -------
+        ndarray, shape (D, H, W//2+1), complex64
+        """
+        st = self.setup
+        t = self._area
+        a = model_xf
+        sxx = (a.real * a.real + a.imag * a.imag).sum(axis=0)
+        if response_f is None or st.gamma == 0.0:
+            c = np.float32(1.0)
+            target = self._label_half
+        else:
+            r = response_f.astype(np.complex64)
+            c = 1.0 + st.gamma * (r.real * r.real + r.imag * r.imag)
+            target = self._label_half + st.gamma * np.conj(r) * (h_k * self._label_sq_half)
+        base = a * target
+        g = np.zeros_like(a)
+        w_f = np.zeros_like(a)
+        zeta = np.zeros_like(a)
+        last = len(st.mus) - 1
+        for k, nu in enumerate(st.mus):
+            q = base if k == 0 else base - np.float32(t) * zeta + np.float32(t * nu) * w_f
+            ahq = np.einsum("dhw,dhw->hw", np.conj(a), q)
+            g = (q - a * (ahq / (sxx + t * nu / c))) * np.float32(1.0 / (t * nu))
+            if k == last:
+                break
+            w_f = self._project(nu * g + zeta, nu)
+            zeta = zeta + np.float32(nu) * (g - w_f)
+        return g.astype(np.complex64, copy=False)
+
+
+def make_setup(label: np.ndarray, reg_window: np.ndarray, gamma: float, mu_init: float,
+               mu_scale: float, mu_max: float, iterations: int) -> SolverSetup:
+    """Build a :class:`SolverSetup`.
+
+    Parameters
+    ----------
+    label : ndarray, shape (H, W)
+        Gaussian label with its peak at (0, 0).
+    reg_window : ndarray, shape (H, W)
+        Spatial regularisation window s.
+    """
+    mus = []
+    mu = mu_init
+    for _ in range(iterations):
+        mus.append(float(mu))
+        mu = min(mu * mu_scale, mu_max)
+    label_f = np.real(np.fft.fft2(label))
+    return SolverSetup(label_f=label_f, reg_sq=reg_window.astype(np.float64) ** 2, mus=tuple(mus), gamma=float(gamma))

@@ -1,0 +1,1 @@
+"""Pure control: PID, vehicle cascade, gimbal and chase controllers (no MuJoCo)."""

@@ -1,0 +1,1 @@
+"""Scenario files (TOML), sweep definitions, assets and their validated loader."""

@@ -1,0 +1,1 @@
+"""The MuJoCo world, closed-loop runner, rerun adapter and the ``uavtrack`` CLI."""

@@ -1,0 +1,100 @@
+"""The ``uavtrack`` command line."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import warnings
+from pathlib import Path
+
+EXIT_BAD_INPUT = 2
+UAV123_ENV = "UAVTRACK_UAV123"
+
+
+class CLIError(Exception):
+    """A user error the CLI reports in one line."""
+
+
+def _csv(value: str) -> list[str]:
+    items = [v.strip() for v in value.split(",") if v.strip()]
+    if not items:
+        raise argparse.ArgumentTypeError("expected a comma-separated list")
+    return items
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from tracker.benchmark.dataset import load_dataset
+    from tracker.benchmark.runner import run_benchmark
+    from tracker.registry import TRACKER_NAMES, available_trackers
+
+    data = args.data or os.environ.get(UAV123_ENV)
+    if not data:
+        raise CLIError(f"no data folder: pass --data DIR or set {UAV123_ENV}")
+    unknown = [t for t in args.trackers if t not in TRACKER_NAMES]
+    if unknown:
+        raise CLIError(f"unknown tracker(s) {', '.join(unknown)}; known: {', '.join(TRACKER_NAMES)}")
+    sequences = load_dataset(data, args.sequences)
+    out = Path(args.out)
+    cn = args.cn_table if args.cn_table else "auto"
+    available = available_trackers()
+    missing = [t for t in args.trackers if t not in available]
+    if missing:
+        from tracker.opencv_peers import OpenCVTracker
+        OpenCVTracker(missing[0])  # raises with the package that provides it
+    metrics = run_benchmark(sequences, args.trackers, out, cn_table=cn, show_progress=not args.quiet)
+    print(f"\nmean over {len(sequences)} sequences (written to {out}):")
+    for name, m in metrics.items():
+        mean = m["mean"]
+        print(f"  {name:>14s}  precision {mean['precision']:.3f}  auc {mean['auc']:.3f}  fps {mean['fps']:.1f}  "
+              f"features {'+'.join(m['features'])}")
+    return 0
+
+
+def _cmd_assets_fetch(args: argparse.Namespace) -> int:
+    from tracker.color_names import CN_TABLE_URL, fetch_cn_table
+
+    path = fetch_cn_table(args.dest, url=args.url or CN_TABLE_URL)
+    print(f"Color Names table verified and stored at {path}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="uavtrack", description="UAV closed-loop visual tracking testbed")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    bench = sub.add_parser("bench", help="evaluate trackers on a UAV123-layout folder (OTB one-pass)")
+    bench.add_argument("--data", help=f"UAV123-layout folder (default ${UAV123_ENV})")
+    bench.add_argument("--sequences", type=_csv, default=None, help="comma-separated sequence names (default all)")
+    bench.add_argument("--trackers", type=_csv, default=["cpcf", "srdcf"], help="comma-separated tracker names")
+    bench.add_argument("--out", default="bench_out", help="output folder (default ./bench_out)")
+    bench.add_argument("--cn-table", help="Color Names .npy (default $UAVTRACK_CN_TABLE or the user cache)")
+    bench.add_argument("--quiet", action="store_true", help="no progress bars")
+    bench.set_defaults(func=_cmd_bench)
+
+    assets = sub.add_parser("assets", help="manage downloaded data assets")
+    assets_sub = assets.add_subparsers(dest="assets_command", required=True)
+    fetch = assets_sub.add_parser("fetch", help="download and verify the Color Names (CNnorm) table")
+    fetch.add_argument("--dest", help="destination .npy (default: the user cache)")
+    fetch.add_argument("--url", help="alternative source of CNnorm.mat")
+    fetch.set_defaults(func=_cmd_assets_fetch)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    from tracker.errors import TrackerError
+
+    args = build_parser().parse_args(argv)
+    warnings.simplefilter("default")
+    try:
+        return args.func(args)
+    except (CLIError, TrackerError) as exc:
+        print(f"uavtrack {args.command}: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print(f"uavtrack {args.command}: interrupted; results written so far are kept", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,160 @@
+"""Run trackers over a dataset and write boxes, metrics and plots."""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..registry import create_tracker
+from .dataset import Sequence
+from .metrics import SequenceScore, score_sequence
+
+
+@dataclass(frozen=True)
+class TrackerRun:
+    """One tracker's pass over one sequence.
+
+    Attributes
+    ----------
+    boxes : ndarray, shape (N, 4), float64
+        x, y, w, h per frame (frame 0 is the init box).
+    scores : ndarray, shape (N,), float64
+        Per-frame confidence (PSRM for the CPCF family; NaN on frame 0).
+    frame_seconds : ndarray, shape (N,), float64
+        Tracker wall time per frame, initialisation included.
+    """
+
+    boxes: np.ndarray
+    scores: np.ndarray
+    frame_seconds: np.ndarray
+
+    @property
+    def fps(self) -> float:
+        return float(len(self.frame_seconds) / self.frame_seconds.sum())
+
+
+def first_valid_box(gt: np.ndarray) -> int:
+    """Index of the first frame whose ground truth can initialise a tracker."""
+    ok = np.flatnonzero(np.all(np.isfinite(gt), axis=1) & (gt[:, 2] > 0) & (gt[:, 3] > 0))
+    if ok.size == 0:
+        raise ValueError("sequence has no valid ground-truth box")
+    return int(ok[0])
+
+
+def run_tracker(tracker, frames: list[np.ndarray], init_box, progress=None, on_frame=None) -> TrackerRun:
+    """Track ``frames`` from ``init_box``; only tracker calls are timed.
+
+    Parameters
+    ----------
+    tracker : object with ``initialize`` and ``update``
+    frames : list of ndarray
+        Decoded frames.
+    init_box : sequence of 4 float
+        x, y, w, h on ``frames[0]``.
+    progress : callable(int), optional
+        Called with 1 after each frame.
+    on_frame : callable(int, TrackResult), optional
+        Observer of each result (used for logging).
+    """
+    n = len(frames)
+    boxes = np.empty((n, 4))
+    scores = np.empty(n)
+    seconds = np.empty(n)
+    clock = time.perf_counter
+    for i, frame in enumerate(frames):
+        t0 = clock()
+        result = tracker.initialize(frame, init_box) if i == 0 else tracker.update(frame)
+        seconds[i] = clock() - t0
+        boxes[i] = result.box
+        scores[i] = result.score
+        if on_frame is not None:
+            on_frame(i, result)
+        if progress is not None:
+            progress(1)
+    return TrackerRun(boxes=boxes, scores=scores, frame_seconds=seconds)
+
+
+def write_boxes(path: Path, boxes: np.ndarray) -> None:
+    """Write boxes as x,y,w,h lines with 3 decimals, atomically."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    np.savetxt(tmp, boxes, fmt="%.3f", delimiter=",")
+    os.replace(tmp, path)
+
+
+def _mean(values) -> float:
+    vals = [v for v in values if np.isfinite(v)]
+    return float(np.mean(vals)) if vals else float("nan")
+
+
+def run_benchmark(sequences: list[Sequence], tracker_names: list[str], out_dir: str | Path,
+                  cn_table="auto", show_progress: bool = True, log=print) -> dict:
+    """Evaluate trackers on sequences and write results under ``out_dir``.
+
+    Writes ``<tracker>/<seq>.txt`` (boxes), ``<tracker>/<seq>_scores.txt``,
+    ``metrics.json``, ``timing.json`` and the precision/success plots.
+    Results are written as each sequence finishes, so an interrupted run
+    keeps what it produced.
+
+    Returns
+    -------
+    dict
+        The content of ``metrics.json``.
+    """
+    from tqdm import tqdm
+
+    from .plots import plot_curves
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    trackers = {name: create_tracker(name, cn_table=cn_table) for name in tracker_names}
+    scores: dict[str, dict[str, SequenceScore]] = {n: {} for n in tracker_names}
+    metrics: dict = {n: {"sequences": {}, "mean": {}, "features": []} for n in tracker_names}
+    timing: dict = {"decode": {}, "tracker_fps": {n: {} for n in tracker_names}}
+
+    def write_summaries() -> None:
+        for name in tracker_names:
+            seqs = metrics[name]["sequences"]
+            metrics[name]["mean"] = {k: _mean(s[k] for s in seqs.values()) for k in ("precision", "auc", "fps")}
+        for fname, data in (("metrics.json", metrics), ("timing.json", timing)):
+            tmp = out / (fname + ".tmp")
+            tmp.write_text(json.dumps(data, indent=1))
+            os.replace(tmp, out / fname)
+        if any(scores.values()):
+            plot_curves(scores, out)
+
+    for seq in sequences:
+        t0 = time.perf_counter()
+        frames = seq.load_frames()
+        decode_s = time.perf_counter() - t0
+        timing["decode"][seq.name] = {"seconds": decode_s, "ms_per_frame": 1e3 * decode_s / len(frames)}
+        start = first_valid_box(seq.ground_truth)
+        for name, tracker in trackers.items():
+            bar = tqdm(total=len(frames) - start, desc=f"{name:>14s} {seq.name}", unit="fr",
+                       disable=not show_progress, leave=True)
+            run = run_tracker(tracker, frames[start:], seq.ground_truth[start], progress=bar.update)
+            bar.close()
+            boxes = np.full((len(frames), 4), np.nan)
+            boxes[start:] = run.boxes
+            track_scores = np.full(len(frames), np.nan)
+            track_scores[start:] = run.scores
+            write_boxes(out / name / f"{seq.name}.txt", boxes)
+            np.savetxt(out / name / f"{seq.name}_scores.txt", track_scores, fmt="%.6f")
+            sc = score_sequence(boxes[start:], seq.ground_truth[start:])
+            scores[name][seq.name] = sc
+            metrics[name]["features"] = list(getattr(tracker, "features", []))
+            metrics[name]["sequences"][seq.name] = {
+                "precision": sc.precision, "auc": sc.auc, "fps": run.fps, "frames": sc.frames}
+            timing["tracker_fps"][name][seq.name] = {
+                "fps": run.fps, "median_frame_ms": float(1e3 * np.median(run.frame_seconds))}
+            log(f"{name:>14s} {seq.name:>14s}  precision {sc.precision:.3f}  auc {sc.auc:.3f}  "
+                f"fps {run.fps:6.1f}  features {'+'.join(metrics[name]['features'])}")
+        log(f"{'decode':>14s} {seq.name:>14s}  {timing['decode'][seq.name]['ms_per_frame']:.1f} ms/frame (not timed as tracking)")
+        write_summaries()
+    write_summaries()
+    return metrics

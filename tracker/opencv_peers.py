@@ -1,0 +1,87 @@
+"""OpenCV's trackers behind the common interface."""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+from .errors import TrackerInputError, TrackerUnavailableError
+from .frames import FrameGuard, check_box
+from .result import TrackResult
+
+# name -> (factory attribute names tried in order, package that provides it)
+OPENCV_TRACKERS = {
+    "csrt": (("TrackerCSRT_create", "legacy.TrackerCSRT_create"), "opencv-contrib-python-headless"),
+    "kcf": (("TrackerKCF_create", "legacy.TrackerKCF_create"), "opencv-contrib-python-headless"),
+    "mil": (("TrackerMIL_create",), "opencv-python-headless"),
+}
+
+
+def _factory(name: str):
+    attrs, _ = OPENCV_TRACKERS[name]
+    for attr in attrs:
+        obj = cv2
+        for part in attr.split("."):
+            obj = getattr(obj, part, None)
+            if obj is None:
+                break
+        if obj is not None:
+            return obj
+    return None
+
+
+def opencv_available(name: str) -> bool:
+    """Whether the installed cv2 provides tracker ``name``."""
+    return name in OPENCV_TRACKERS and _factory(name) is not None
+
+
+class OpenCVTracker:
+    """Adapter for ``cv2.Tracker*``: 1-based boxes in, 1-based boxes out.
+
+    Parameters
+    ----------
+    name : {"csrt", "kcf", "mil"}
+    """
+
+    def __init__(self, name: str) -> None:
+        if name not in OPENCV_TRACKERS:
+            raise TrackerUnavailableError(f"unknown OpenCV tracker {name!r}")
+        factory = _factory(name)
+        if factory is None:
+            pkg = OPENCV_TRACKERS[name][1]
+            raise TrackerUnavailableError(
+                f"tracker {name!r} needs an OpenCV build with the contrib modules (pip package {pkg}); "
+                f"the installed cv2 {cv2.__version__} does not provide it")
+        self.name = name
+        self._factory = factory
+        self._guard = FrameGuard()
+        self.features: list[str] = [f"opencv-{cv2.__version__}"]
+        self._last_box: tuple[float, float, float, float] | None = None
+
+    @staticmethod
+    def _bgr(frame: np.ndarray) -> np.ndarray:
+        if frame.ndim == 2 or frame.shape[2] == 1:
+            return cv2.cvtColor(frame.reshape(frame.shape[:2]), cv2.COLOR_GRAY2BGR)
+        return frame
+
+    def initialize(self, frame: np.ndarray, box) -> TrackResult:
+        frame = self._guard.start(frame)
+        x, y, w, h = check_box(box, frame.shape[:2])
+        self._tracker = self._factory()
+        rect = (int(round(x - 1)), int(round(y - 1)), max(int(round(w)), 1), max(int(round(h)), 1))
+        try:
+            self._tracker.init(self._bgr(frame), rect)
+        except cv2.error as exc:
+            raise TrackerInputError(f"OpenCV {self.name} refused the init box {rect}: {exc.msg}") from None
+        self._last_box = (x, y, w, h)
+        return TrackResult(box=self._last_box)
+
+    def update(self, frame: np.ndarray) -> TrackResult:
+        frame = self._guard.check(frame)
+        ok, rect = self._tracker.update(self._bgr(frame))
+        if ok:
+            x, y, w, h = (float(v) for v in rect)
+            self._last_box = (x + 1.0, y + 1.0, w, h)
+            return TrackResult(box=self._last_box, score=1.0)
+        # OpenCV reports a loss; keep the last box so that metrics count a miss honestly.
+        return TrackResult(box=self._last_box, score=0.0)

@@ -42,7 +42,8 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if missing:
         from tracker.opencv_peers import OpenCVTracker
         OpenCVTracker(missing[0])  # raises with the package that provides it
-    metrics = run_benchmark(sequences, args.trackers, out, cn_table=cn, show_progress=not args.quiet)
+    metrics = run_benchmark(sequences, args.trackers, out, cn_table=cn, show_progress=not args.quiet,
+                            title=Path(data).resolve().name)
     print(f"\nmean over {len(sequences)} sequences (written to {out}):")
     for name, m in metrics.items():
         mean = m["mean"]

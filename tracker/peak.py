@@ -192,6 +192,6 @@ def psrm(m: np.ndarray, main_lobe_rate: float = 0.225, peak_weight: float = 100.
     dev = side - mean
     dev[r0:r1, c0:c1] = 0.0
     std = math.sqrt(float(np.sum(dev * dev)) / count)
-    if std == 0.0:
+    if std <= 1e-12 * (abs(peak) + abs(mean)):
         return float("nan")
     return (peak - mean) / std + peak_weight * peak

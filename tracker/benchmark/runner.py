@@ -93,7 +93,7 @@ def _mean(values) -> float:
 
 
 def run_benchmark(sequences: list[Sequence], tracker_names: list[str], out_dir: str | Path,
-                  cn_table="auto", show_progress: bool = True, log=print) -> dict:
+                  cn_table="auto", show_progress: bool = True, log=print, title: str = "UAV123") -> dict:
     """Evaluate trackers on sequences and write results under ``out_dir``.
 
     Writes ``<tracker>/<seq>.txt`` (boxes), ``<tracker>/<seq>_scores.txt``,
@@ -126,7 +126,7 @@ def run_benchmark(sequences: list[Sequence], tracker_names: list[str], out_dir: 
             tmp.write_text(json.dumps(data, indent=1))
             os.replace(tmp, out / fname)
         if any(scores.values()):
-            plot_curves(scores, out)
+            plot_curves(scores, out, title)
 
     for seq in sequences:
         t0 = time.perf_counter()

@@ -1,0 +1,41 @@
+import numpy as np
+
+from tracker.benchmark.metrics import center_errors, overlaps, score_sequence
+
+
+def test_perfect_boxes_score_one():
+    gt = np.array([[10, 10, 20, 30], [12, 11, 20, 30]], float)
+    s = score_sequence(gt, gt)
+    assert s.precision == 1.0 and s.auc == 20 / 21 and s.frames == 2  # IoU=1 is not > 1
+
+
+def test_center_error_and_iou_by_hand():
+    box = np.array([[1, 1, 10, 10]], float)
+    gt = np.array([[6, 1, 10, 10]], float)
+    assert center_errors(box, gt)[0] == 5.0
+    assert np.isclose(overlaps(box, gt)[0], 50 / 150)
+
+
+def test_precision_threshold_is_inclusive_20px():
+    gt = np.zeros((2, 4)) + [0, 0, 10, 10]
+    boxes = gt + [[20, 0, 0, 0], [20.5, 0, 0, 0]]
+    assert score_sequence(boxes, gt).precision == 0.5
+
+
+def test_nan_and_zero_size_ground_truth_excluded():
+    gt = np.array([[0, 0, 10, 10], [np.nan] * 4, [0, 0, 0, 10], [0, 0, 10, 10]], float)
+    boxes = np.array([[0, 0, 10, 10], [100, 100, 5, 5], [100, 100, 5, 5], [200, 200, 10, 10]], float)
+    s = score_sequence(boxes, gt)
+    assert s.frames == 2 and s.precision == 0.5
+
+
+def test_first_frame_counts():
+    gt = np.array([[0, 0, 10, 10], [0, 0, 10, 10]], float)
+    boxes = np.array([[0, 0, 10, 10], [500, 500, 10, 10]], float)
+    assert score_sequence(boxes, gt).precision == 0.5
+
+
+def test_nan_prediction_is_a_miss():
+    gt = np.array([[0, 0, 10, 10]], float)
+    s = score_sequence(np.full((1, 4), np.nan), gt)
+    assert s.precision == 0.0 and s.auc == 0.0

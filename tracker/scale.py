@@ -46,7 +46,7 @@ class ScaleFilter:
         self.model_hw = (max(int(math.floor(init_target_hw[0] * factor)), min_px),
                          max(int(math.floor(init_target_hw[1] * factor)), min_px))
         self.base_hw = np.asarray(base_target_hw, np.float64)
-        self.min_factor = step ** math.ceil(math.log(max(5.0 / sample_side, 5.0 / sample_side)) / math.log(step))
+        self.min_factor = step ** math.ceil(math.log(5.0 / sample_side) / math.log(step))
         ratio = min(frame_hw[0] / self.base_hw[0], frame_hw[1] / self.base_hw[1])
         self.max_factor = step ** math.floor(math.log(ratio) / math.log(step))
         self._lr = learning_rate
@@ -57,9 +57,19 @@ class ScaleFilter:
         self._hog = np.empty((n_scales, FHOG_CHANNELS, mh // cell, mw // cell), np.float32)
         self._num: np.ndarray | None = None
         self._den: np.ndarray | None = None
+        self._last_key: tuple | None = None
+        self._last_xsf: np.ndarray | None = None
 
     def _sample(self, image: np.ndarray, pos_yx, scale: float) -> np.ndarray:
-        """Windowed scale sample spectrum, shape (n_scales, F), complex."""
+        """Windowed scale sample spectrum, shape (n_scales, F), complex.
+
+        Detection and the model update of one frame often sample the same
+        floored position at an unchanged scale; the second call then reuses
+        the first one's result.
+        """
+        key = (id(image), math.floor(pos_yx[0]), math.floor(pos_yx[1]), scale)
+        if key == self._last_key:
+            return self._last_xsf
         n = self.factors.size
         if self._patches is None or self._patches.shape[-1] != image.shape[2]:
             self._patches = np.empty((n,) + self.model_hw + (image.shape[2],), np.uint8)
@@ -68,11 +78,17 @@ class ScaleFilter:
             self._patches[s] = extract_patch(image, pos_yx, (int(size[0]), int(size[1])), self.model_hw)
         fhog_batch(self._patches, self._cell, self._hog)
         xs = self._hog.reshape(n, -1) * self._window[:, None]
-        return np.fft.fft(xs, axis=0)
+        self._last_key, self._last_xsf = key, np.fft.fft(xs, axis=0)
+        return self._last_xsf
 
     def update_model(self, image: np.ndarray, pos_yx, scale: float) -> None:
-        """Blend a new sample at ``pos``/``scale`` into the filter (replace on first call)."""
+        """Blend a new sample at ``pos``/``scale`` into the filter (replace on first call).
+
+        This is a frame's last use of ``image``, so the sample cache is
+        dropped here: a later frame's array may reuse the same ``id``.
+        """
         xsf = self._sample(image, pos_yx, scale)
+        self._last_key = self._last_xsf = None
         num = self._label_f[:, None] * np.conj(xsf)
         den = np.sum(xsf.real**2 + xsf.imag**2, axis=1)
         if self._num is None:

@@ -20,7 +20,26 @@ _CLIP = 0.2
 _TEXTURE_WEIGHT = 0.2357
 
 
-@njit(cache=True, fastmath=False)
+# tan of the bin edges 10, 30, 50 and 70 degrees inside the first quadrant.
+_TAN_EDGES = (math.tan(math.radians(10.0)), math.tan(math.radians(30.0)),
+              math.tan(math.radians(50.0)), math.tan(math.radians(70.0)))
+
+
+@njit(cache=True, inline="always")
+def _quadrant_bin(ax, ay):
+    """Orientation bin (0-4) of a gradient with |gx| = ax > 0, |gy| = ay.
+
+    Equals trunc(theta * 18 / 2pi + 0.5) for theta = atan(ay / ax) in
+    [0, pi/2): bin edges are compared exactly instead of computing atan2.
+    """
+    b = 0
+    for t in _TAN_EDGES:
+        if ay >= ax * t:
+            b += 1
+    return b
+
+
+@njit(cache=True)
 def _fhog_into(image, cell, out):
     """Write the fHOG of ``image`` into ``out``.
 
@@ -60,54 +79,70 @@ def _fhog_into(image, cell, out):
                     best_gx = gx
                     best_gy = gy
             mag[y, x] = math.sqrt(best) / (cell * cell)
-            theta = math.atan2(best_gy, best_gx)
-            if theta < 0.0:
-                theta += 2.0 * math.pi
-            b = int(theta * bin_scale + 0.5)
-            if b >= n_bins:
-                b = 0
+            if best_gx == 0.0:
+                theta = math.atan2(best_gy, best_gx)
+                if theta < 0.0:
+                    theta += 2.0 * math.pi
+                b = int(theta * bin_scale + 0.5)
+                if b >= n_bins:
+                    b = 0
+            else:
+                b = _quadrant_bin(abs(best_gx), abs(best_gy))
+                if best_gx < 0.0:
+                    b = 9 + b if best_gy < 0.0 else 9 - b
+                elif best_gy < 0.0 and b > 0:
+                    b = n_bins - b
             ori[y, x] = b
 
-    hist = np.zeros((n_bins, hb, wb), np.float32)
+    # Histograms cell-major, (hb, wb, 18), so each vote touches nearby memory.
+    hist = np.zeros((hb, wb, n_bins), np.float32)
     inv_cell = 1.0 / cell
+    x_lo = np.empty(wb * cell, np.int64)
+    x_w = np.empty(wb * cell, np.float32)
     for x in range(wb * cell):
         xb = (x + 0.5) * inv_cell - 0.5
-        xb0 = int(math.floor(xb)) if xb >= 0.0 else -1
-        xd = xb - xb0
-        has_left = xb0 >= 0
-        has_right = xb0 < wb - 1
-        for y in range(hb * cell):
-            yb = (y + 0.5) * inv_cell - 0.5
-            yb0 = int(math.floor(yb)) if yb >= 0.0 else -1
-            yd = yb - yb0
-            has_top = yb0 >= 0
-            has_bottom = yb0 < hb - 1
+        x_lo[x] = int(math.floor(xb)) if xb >= 0.0 else -1
+        x_w[x] = xb - x_lo[x]
+    for y in range(hb * cell):
+        yb = (y + 0.5) * inv_cell - 0.5
+        yb0 = int(math.floor(yb)) if yb >= 0.0 else -1
+        yd = np.float32(yb - yb0)
+        has_top = yb0 >= 0
+        has_bottom = yb0 < hb - 1
+        for x in range(wb * cell):
+            xb0 = x_lo[x]
+            xd = x_w[x]
             m = mag[y, x]
             o = ori[y, x]
-            if has_left and has_top:
-                hist[o, yb0, xb0] += (1.0 - xd) * (1.0 - yd) * m
-            if has_left and has_bottom:
-                hist[o, yb0 + 1, xb0] += (1.0 - xd) * yd * m
-            if has_right and has_top:
-                hist[o, yb0, xb0 + 1] += xd * (1.0 - yd) * m
-            if has_right and has_bottom:
-                hist[o, yb0 + 1, xb0 + 1] += xd * yd * m
+            m_top = (1.0 - yd) * m
+            m_bot = yd * m
+            if xb0 >= 0:
+                if has_top:
+                    hist[yb0, xb0, o] += (1.0 - xd) * m_top
+                if has_bottom:
+                    hist[yb0 + 1, xb0, o] += (1.0 - xd) * m_bot
+            if xb0 < wb - 1:
+                if has_top:
+                    hist[yb0, xb0 + 1, o] += xd * m_top
+                if has_bottom:
+                    hist[yb0 + 1, xb0 + 1, o] += xd * m_bot
 
     # Border cells collect 7/8 of an interior cell's weight.
     edge = np.float32(8.0 / 7.0)
-    for o in range(n_bins):
-        for y in range(hb):
-            hist[o, y, 0] *= edge
-            hist[o, y, wb - 1] *= edge
-        for x in range(wb):
-            hist[o, 0, x] *= edge
-            hist[o, hb - 1, x] *= edge
+    for y in range(hb):
+        for o in range(n_bins):
+            hist[y, 0, o] *= edge
+            hist[y, wb - 1, o] *= edge
+    for x in range(wb):
+        for o in range(n_bins):
+            hist[0, x, o] *= edge
+            hist[hb - 1, x, o] *= edge
 
     energy = np.zeros((hb, wb), np.float64)
     for o in range(_N_ORIENT):
         for y in range(hb):
             for x in range(wb):
-                v = hist[o, y, x] + hist[o + _N_ORIENT, y, x]
+                v = hist[y, x, o] + hist[y, x, o + _N_ORIENT]
                 energy[y, x] += v * v
 
     # norm[i + 1, j + 1] belongs to the 2x2 block whose top-left cell is (i, j).
@@ -139,7 +174,7 @@ def _fhog_into(image, cell, out):
             t2 = 0.0
             t3 = 0.0
             for o in range(n_bins):
-                r = hist[o, y, x]
+                r = hist[y, x, o]
                 a0 = min(r * n0, _CLIP)
                 a1 = min(r * n1, _CLIP)
                 a2 = min(r * n2, _CLIP)
@@ -150,7 +185,7 @@ def _fhog_into(image, cell, out):
                 t2 += a2
                 t3 += a3
             for o in range(_N_ORIENT):
-                r = hist[o, y, x] + hist[o + _N_ORIENT, y, x]
+                r = hist[y, x, o] + hist[y, x, o + _N_ORIENT]
                 out[n_bins + o, y, x] = 0.5 * (
                     min(r * n0, _CLIP) + min(r * n1, _CLIP) + min(r * n2, _CLIP) + min(r * n3, _CLIP)
                 )

@@ -1,1 +1,6 @@
 """The MuJoCo world, closed-loop runner, rerun adapter and the ``uavtrack`` CLI."""
+
+import os
+
+# MuJoCo picks its GL backend when it is first imported; headless EGL unless told otherwise.
+os.environ.setdefault("MUJOCO_GL", "egl")

@@ -1,0 +1,136 @@
+"""Scene configuration: frozen dataclasses that scene TOML files map onto 1:1."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+
+@dataclass(frozen=True, kw_only=True)
+class RatesConfig:
+    """Simulation rates. Each must divide the next: physics -> control -> camera."""
+
+    physics_hz: int = 600  # physics step rate, Hz
+    control_hz: int = 120  # vehicle/gimbal controller rate, Hz
+    camera_hz: int = 30  # camera frame rate, Hz
+
+
+@dataclass(frozen=True, kw_only=True)
+class VehicleConfig:
+    """X-configuration quadrotor."""
+
+    mass_kg: float = 1.4  # airframe mass without the gimbal, kg
+    arm_m: float = 0.22  # centre-to-rotor distance, m
+    inertia_kgm2: tuple[float, float, float] = (0.016, 0.016, 0.028)  # airframe principal inertia, kg m^2
+    thrust_to_weight: float = 2.0  # total max thrust / total weight
+    motor_tau_s: float = 0.03  # first-order motor lag time constant, s
+    yaw_moment_per_thrust_m: float = 0.016  # rotor drag torque per newton of thrust, m
+    drag_ns_per_m: tuple[float, float, float] = (0.25, 0.25, 0.35)  # linear drag in world x, y, z, N s/m
+    start_pos_m: tuple[float, float, float] = (-14.0, 0.0, 12.0)  # initial position, m (world)
+    start_yaw_deg: float = 0.0  # initial heading, deg
+
+
+@dataclass(frozen=True, kw_only=True)
+class GimbalConfig:
+    """Two-axis gimbal (pan, then tilt) on velocity servos."""
+
+    pan_range_deg: tuple[float, float] = (-170.0, 170.0)  # pan joint limits, deg
+    tilt_range_deg: tuple[float, float] = (-20.0, 90.0)  # tilt limits, deg (positive looks down)
+    max_rate_dps: float = 200.0  # servo rate limit, deg/s
+    max_torque_nm: float = 0.3  # servo torque limit, N m
+    servo_gain_nms: float = 0.02  # velocity servo gain kv, N m s/rad
+    damping_nms: float = 0.002  # joint viscous damping, N m s/rad
+    armature_kgm2: float = 2e-4  # reflected motor inertia per joint, kg m^2
+    pan_link_mass_kg: float = 0.12  # pan link mass, kg
+    tilt_link_mass_kg: float = 0.10  # tilt link + camera mass, kg
+    start_pan_deg: float = 0.0  # initial pan, deg
+    start_tilt_deg: float = 35.0  # initial tilt, deg
+
+
+@dataclass(frozen=True, kw_only=True)
+class CameraConfig:
+    """Pinhole camera on the tilt link."""
+
+    width: int = 640  # image width, px
+    height: int = 480  # image height, px
+    hfov_deg: float = 65.0  # horizontal field of view, deg
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrajectoryConfig:
+    """How the target moves.
+
+    ``waypoints``: a Catmull-Rom spline through ``waypoints`` (x, y[, z]),
+    traversed with the piecewise-linear ``speed_profile`` of (time s,
+    speed m/s) knots. ``random_walk``: a seeded walk on the road network at
+    ``cruise_speed_mps``, slowing for turns.
+    """
+
+    kind: Literal["waypoints", "random_walk"] = "waypoints"
+    waypoints: tuple[tuple[float, ...], ...] = ()  # spline knots, m (world); z optional
+    closed: bool = True  # loop the spline
+    speed_profile: tuple[tuple[float, float], ...] = ((0.0, 6.0),)  # (time s, speed m/s) knots
+    cruise_speed_mps: float = 6.0  # random-walk straight-line speed, m/s
+    turn_speed_mps: float = 3.0  # random-walk speed through turns, m/s
+    altitude_m: float = 0.0  # height of the target's origin above ground, m
+
+
+@dataclass(frozen=True, kw_only=True)
+class TargetConfig:
+    """The tracked object."""
+
+    kind: Literal["car", "person", "drone"] = "car"
+    color: tuple[float, float, float] = (0.75, 0.1, 0.1)  # body colour, RGB 0-1
+    trajectory: TrajectoryConfig = field(default_factory=TrajectoryConfig)
+
+
+@dataclass(frozen=True, kw_only=True)
+class EnvironmentConfig:
+    """The town around the target."""
+
+    blocks: int = 3  # city blocks per side of the road grid
+    block_size_m: float = 40.0  # road centre-line spacing, m
+    road_width_m: float = 7.0  # asphalt width, m
+    buildings_per_block: int = 2  # buildings per block
+    trees: int = 24  # trees placed along roads and in parks
+    distractor_cars: int = 6  # other cars (parked or driving)
+    pedestrians: int = 6  # other pedestrians
+    # "baked": static shadows painted into the ground, planar shadows under movers (cheap);
+    # "mapped": MuJoCo's real-time shadow map (about +40 ms per 640x480 frame on llvmpipe); "off".
+    shadows: Literal["baked", "mapped", "off"] = "baked"
+    shadow_map_px: int = 1024  # shadow map side when shadows = "mapped", px
+    texture_px: int = 2048  # ground texture side, px
+    sun_elevation_deg: float = 55.0  # sun elevation, deg
+    sun_azimuth_deg: float = 30.0  # sun azimuth from +x, deg
+    light_change_period_s: float = 0.0  # period of a slow brightness oscillation, s (0 = off)
+    light_change_amplitude: float = 0.0  # relative brightness swing, 0-1
+    ambient: float = 0.35  # ambient light level, 0-1
+
+
+@dataclass(frozen=True, kw_only=True)
+class ChaseConfig:
+    """What the closed loop should do with the target."""
+
+    mode: Literal["standoff", "orbit"] = "standoff"
+    standoff_distance_m: float = 14.0  # horizontal distance behind the target, m
+    standoff_height_m: float = 12.0  # height above the target, m
+    orbit_radius_m: float = 15.0  # orbit radius, m
+    orbit_rate_dps: float = 10.0  # orbit angular rate, deg/s
+
+
+@dataclass(frozen=True, kw_only=True)
+class SceneConfig:
+    """A whole scenario."""
+
+    name: str
+    description: str = ""
+    seed: int = 0  # seeds every random draw of the scene
+    duration_s: float = 60.0  # simulated time, s
+    latency_ms: float = 0.0  # tracker result delay before the controllers see it, ms
+    rates: RatesConfig = field(default_factory=RatesConfig)
+    vehicle: VehicleConfig = field(default_factory=VehicleConfig)
+    gimbal: GimbalConfig = field(default_factory=GimbalConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    target: TargetConfig = field(default_factory=TargetConfig)
+    environment: EnvironmentConfig = field(default_factory=EnvironmentConfig)
+    chase: ChaseConfig = field(default_factory=ChaseConfig)

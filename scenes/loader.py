@@ -1,0 +1,222 @@
+"""Loading and validating scene TOML files into :class:`SceneConfig` trees."""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+import tomllib
+import typing
+from pathlib import Path
+from typing import Any, Literal, get_args, get_origin
+
+from .config import SceneConfig
+
+SCENES_DIR = Path(__file__).resolve().parent
+MAX_RESOLUTION_PX = 4096  # off-screen buffer limit the world is built with
+
+
+class SceneError(ValueError):
+    """A scene file is unusable; the message names the file and the key path."""
+
+
+def _type_name(tp) -> str:
+    if get_origin(tp) is Literal:
+        return " | ".join(repr(a) for a in get_args(tp))
+    if get_origin(tp) is tuple:
+        args = get_args(tp)
+        if len(args) == 2 and args[1] is Ellipsis:
+            return f"list of {_type_name(args[0])}"
+        return f"list of {len(args)} numbers"
+    return getattr(tp, "__name__", str(tp))
+
+
+def _convert(value: Any, tp, where: str):
+    origin = get_origin(tp)
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, dict):
+            raise SceneError(f"{where}: expected a table, got {type(value).__name__}")
+        return _build(tp, value, where)
+    if origin is Literal:
+        if value not in get_args(tp):
+            raise SceneError(f"{where}: {value!r} is not one of {_type_name(tp)}")
+        return value
+    if origin is tuple:
+        args = get_args(tp)
+        if not isinstance(value, (list, tuple)):
+            raise SceneError(f"{where}: expected {_type_name(tp)}, got {type(value).__name__}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(v, args[0], f"{where}[{i}]") for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise SceneError(f"{where}: expected {len(args)} values, got {len(value)}")
+        return tuple(_convert(v, a, f"{where}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise SceneError(f"{where}: expected true or false, got {value!r}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise SceneError(f"{where}: expected an integer, got {value!r}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+            raise SceneError(f"{where}: expected a finite number, got {value!r}")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise SceneError(f"{where}: expected a string, got {value!r}")
+        return value
+    raise SceneError(f"{where}: unsupported field type {tp}")
+
+
+def _build(cls, data: dict, where: str):
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        raise SceneError(f"{where}{'.' if where else ''}{unknown[0]}: unknown key (known: {', '.join(fields)})")
+    kwargs = {}
+    for name, value in data.items():
+        kwargs[name] = _convert(value, hints[name], f"{where}{'.' if where else ''}{name}")
+    missing = [n for n, f in fields.items() if n not in kwargs and f.default is dataclasses.MISSING
+               and f.default_factory is dataclasses.MISSING]
+    if missing:
+        raise SceneError(f"{where}{'.' if where else ''}{missing[0]}: required key missing")
+    return cls(**kwargs)
+
+
+# (key path, predicate, requirement) checked after typing.
+_RANGES: tuple[tuple[str, Any, str], ...] = (
+    ("duration_s", lambda v: v > 0, "must be positive"),
+    ("latency_ms", lambda v: v >= 0, "must be >= 0"),
+    ("rates.physics_hz", lambda v: v > 0, "must be positive"),
+    ("rates.control_hz", lambda v: v > 0, "must be positive"),
+    ("rates.camera_hz", lambda v: v > 0, "must be positive"),
+    ("vehicle.mass_kg", lambda v: 0.1 <= v <= 20, "must be in [0.1, 20] kg"),
+    ("vehicle.arm_m", lambda v: 0.05 <= v <= 1.0, "must be in [0.05, 1] m"),
+    ("vehicle.inertia_kgm2", lambda v: all(x > 0 for x in v), "must be positive"),
+    ("vehicle.thrust_to_weight", lambda v: 1.2 <= v <= 6, "must be in [1.2, 6]"),
+    ("vehicle.motor_tau_s", lambda v: 0.005 <= v <= 0.2, "must be in [0.005, 0.2] s"),
+    ("vehicle.drag_ns_per_m", lambda v: all(x >= 0 for x in v), "must be >= 0"),
+    ("vehicle.start_pos_m", lambda v: v[2] > 0.5, "must start above 0.5 m"),
+    ("gimbal.max_rate_dps", lambda v: v > 0, "must be positive"),
+    ("gimbal.max_torque_nm", lambda v: v > 0, "must be positive"),
+    ("gimbal.servo_gain_nms", lambda v: v > 0, "must be positive"),
+    ("gimbal.damping_nms", lambda v: v >= 0, "must be >= 0"),
+    ("gimbal.armature_kgm2", lambda v: v >= 0, "must be >= 0"),
+    ("gimbal.pan_range_deg", lambda v: v[0] < v[1], "must be (low, high)"),
+    ("gimbal.tilt_range_deg", lambda v: v[0] < v[1] and -90 <= v[0] and v[1] <= 90, "must be (low, high) in [-90, 90]"),
+    ("camera.width", lambda v: 16 <= v <= MAX_RESOLUTION_PX, f"must be in [16, {MAX_RESOLUTION_PX}] px (off-screen buffer)"),
+    ("camera.height", lambda v: 16 <= v <= MAX_RESOLUTION_PX, f"must be in [16, {MAX_RESOLUTION_PX}] px (off-screen buffer)"),
+    ("camera.hfov_deg", lambda v: 10 <= v <= 150, "must be in [10, 150] deg"),
+    ("target.trajectory.speed_profile", lambda v: len(v) >= 1 and all(s >= 0 for _, s in v)
+     and all(b[0] > a[0] for a, b in zip(v, v[1:])), "needs >= 1 (time, speed) knot, increasing times, speeds >= 0"),
+    ("target.trajectory.cruise_speed_mps", lambda v: v > 0, "must be positive"),
+    ("target.trajectory.turn_speed_mps", lambda v: v > 0, "must be positive"),
+    ("target.trajectory.altitude_m", lambda v: v >= 0, "must be >= 0"),
+    ("target.color", lambda v: all(0 <= c <= 1 for c in v), "must be RGB in [0, 1]"),
+    ("environment.blocks", lambda v: 1 <= v <= 8, "must be in [1, 8]"),
+    ("environment.block_size_m", lambda v: 15 <= v <= 200, "must be in [15, 200] m"),
+    ("environment.road_width_m", lambda v: 3 <= v <= 20, "must be in [3, 20] m"),
+    ("environment.buildings_per_block", lambda v: 0 <= v <= 6, "must be in [0, 6]"),
+    ("environment.trees", lambda v: 0 <= v <= 200, "must be in [0, 200]"),
+    ("environment.distractor_cars", lambda v: 0 <= v <= 40, "must be in [0, 40]"),
+    ("environment.pedestrians", lambda v: 0 <= v <= 40, "must be in [0, 40]"),
+    ("environment.shadow_map_px", lambda v: 256 <= v <= 8192, "must be in [256, 8192]"),
+    ("environment.texture_px", lambda v: 256 <= v <= 4096, "must be in [256, 4096]"),
+    ("environment.sun_elevation_deg", lambda v: 5 <= v <= 90, "must be in [5, 90] deg"),
+    ("environment.light_change_amplitude", lambda v: 0 <= v <= 1, "must be in [0, 1]"),
+    ("environment.light_change_period_s", lambda v: v >= 0, "must be >= 0"),
+    ("environment.ambient", lambda v: 0 <= v <= 1, "must be in [0, 1]"),
+    ("chase.standoff_distance_m", lambda v: v >= 0, "must be >= 0"),
+    ("chase.standoff_height_m", lambda v: v > 1, "must be > 1 m"),
+    ("chase.orbit_radius_m", lambda v: v > 1, "must be > 1 m"),
+)
+
+
+def get_path(obj, path: str):
+    """Value at a dotted key path of a config tree."""
+    for part in path.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+def validate(cfg: SceneConfig, source: str) -> SceneConfig:
+    """Check value ranges and rate divisibility; raises :class:`SceneError`."""
+    for path, ok, requirement in _RANGES:
+        value = get_path(cfg, path)
+        if not ok(value):
+            raise SceneError(f"{source}: {path}: {value!r} {requirement}")
+    r = cfg.rates
+    if r.physics_hz % r.control_hz:
+        raise SceneError(f"{source}: rates.control_hz: {r.control_hz} Hz does not divide physics_hz {r.physics_hz} Hz "
+                         "(the physics step must divide the control step)")
+    if r.control_hz % r.camera_hz:
+        raise SceneError(f"{source}: rates.camera_hz: {r.camera_hz} Hz does not divide control_hz {r.control_hz} Hz "
+                         "(the control step must divide the frame interval)")
+    traj = cfg.target.trajectory
+    if traj.kind == "waypoints":
+        if len(traj.waypoints) < 2:
+            raise SceneError(f"{source}: target.trajectory.waypoints: need at least 2 points")
+        if any(len(w) not in (2, 3) for w in traj.waypoints):
+            raise SceneError(f"{source}: target.trajectory.waypoints: each point is [x, y] or [x, y, z]")
+    if cfg.target.kind == "drone" and traj.altitude_m < 1.0 and not any(len(w) == 3 for w in traj.waypoints):
+        raise SceneError(f"{source}: target.trajectory.altitude_m: a drone target needs altitude_m >= 1 or 3-D waypoints")
+    return cfg
+
+
+def _set_path(data: dict, path: str, value, source: str) -> None:
+    parts = path.split(".")
+    node = data
+    for part in parts[:-1]:
+        child = node.setdefault(part, {})
+        if not isinstance(child, dict):
+            raise SceneError(f"{source}: {path}: {part} is not a table")
+        node = child
+    node[parts[-1]] = value
+
+
+def scene_from_dict(data: dict, source: str, overrides: dict[str, Any] | None = None) -> SceneConfig:
+    """Build and validate a scene from parsed TOML, applying dotted-path overrides first."""
+    data = copy.deepcopy(data)
+    for path, value in (overrides or {}).items():
+        _set_path(data, path, value, source)
+    try:
+        cfg = _build(SceneConfig, data, "")
+    except SceneError as exc:
+        raise SceneError(f"{source}: {exc}") from None
+    return validate(cfg, source)
+
+
+def resolve_scene_path(name_or_path: str | Path) -> Path:
+    """A scene name (``chase_car``) or a path to a ``.toml`` file."""
+    p = Path(name_or_path)
+    if p.suffix == ".toml" or p.exists():
+        return p
+    return SCENES_DIR / f"{name_or_path}.toml"
+
+
+def load_scene(name_or_path: str | Path, overrides: dict[str, Any] | None = None) -> SceneConfig:
+    """Load a scene by name or path.
+
+    Raises
+    ------
+    SceneError
+        Unknown scene, unreadable TOML, unknown key, wrong type or value out
+        of range; the message names the file and the key path.
+    """
+    path = resolve_scene_path(name_or_path)
+    if not path.is_file():
+        known = ", ".join(list_scene_names())
+        raise SceneError(f"{path}: scene not found (known scenes: {known})")
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise SceneError(f"{path}: invalid TOML: {exc}") from None
+    data.setdefault("name", path.stem)
+    return scene_from_dict(data, str(path), overrides)
+
+
+def list_scene_names() -> list[str]:
+    """Names of the scenes shipped in ``scenes/``."""
+    return sorted(p.stem for p in SCENES_DIR.glob("*.toml"))

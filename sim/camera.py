@@ -1,0 +1,126 @@
+"""The gimbal camera: intrinsics, GL context checks and off-screen rendering."""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from .mjcf import VEHICLE_GROUP
+
+
+class RenderError(RuntimeError):
+    """No usable off-screen GL context, or a resolution the model cannot render."""
+
+
+@dataclass(frozen=True)
+class Intrinsics:
+    """Pinhole intrinsics in pixels; (cx, cy) is in continuous coordinates (0 = left/top edge)."""
+
+    width: int
+    height: int
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+
+    @classmethod
+    def from_fov(cls, width: int, height: int, hfov_deg: float) -> "Intrinsics":
+        fx = (width / 2) / math.tan(math.radians(hfov_deg) / 2)
+        return cls(width=width, height=height, fx=fx, fy=fx, cx=width / 2, cy=height / 2)
+
+    @property
+    def K(self) -> np.ndarray:
+        """(3, 3) camera matrix."""
+        return np.array([[self.fx, 0, self.cx], [0, self.fy, self.cy], [0, 0, 1.0]])
+
+    @property
+    def vfov_deg(self) -> float:
+        return math.degrees(2 * math.atan(self.height / 2 / self.fy))
+
+    def scaled(self, width: int, height: int) -> "Intrinsics":
+        sx, sy = width / self.width, height / self.height
+        return Intrinsics(width, height, self.fx * sx, self.fy * sy, self.cx * sx, self.cy * sy)
+
+
+def project(points_world: np.ndarray, cam_pos: np.ndarray, cam_rot: np.ndarray, K: Intrinsics):
+    """Project world points into the image.
+
+    Parameters
+    ----------
+    points_world : ndarray, shape (N, 3), m
+    cam_pos : ndarray, shape (3,)
+    cam_rot : ndarray, shape (3, 3)
+        Columns are the camera's x (right), y (up) and z (backward) axes.
+    K : Intrinsics
+
+    Returns
+    -------
+    uv : ndarray, shape (N, 2)
+        Continuous pixel coordinates (0 at the left/top edge).
+    depth : ndarray, shape (N,)
+        Distance along the optical axis, m (<= 0 behind the camera).
+    """
+    pc = (points_world - cam_pos) @ cam_rot
+    depth = -pc[:, 2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = K.cx + K.fx * pc[:, 0] / depth
+        v = K.cy - K.fy * pc[:, 1] / depth
+    return np.column_stack([u, v]), depth
+
+
+def check_gl(model: mujoco.MjModel, width: int, height: int) -> None:
+    """Fail early, with the fix, if off-screen rendering cannot work.
+
+    Raises
+    ------
+    RenderError
+    """
+    if width > model.vis.global_.offwidth or height > model.vis.global_.offheight:
+        raise RenderError(f"resolution {width}x{height} exceeds the model's off-screen buffer "
+                          f"{model.vis.global_.offwidth}x{model.vis.global_.offheight}; raise <visual><global offwidth/offheight>")
+    backend = os.environ.get("MUJOCO_GL", "")
+    try:
+        probe = mujoco.Renderer(model, 16, 16)
+        probe.close()
+    except Exception as exc:  # the GL stacks raise many unrelated types
+        raise RenderError(
+            f"cannot create an off-screen GL context with MUJOCO_GL={backend!r} ({type(exc).__name__}: {exc}). "
+            "Fix: install Mesa EGL (apt-get install libegl1 libgl1-mesa-dri) and use MUJOCO_GL=egl, "
+            "or install OSMesa (apt-get install libosmesa6) and set MUJOCO_GL=osmesa") from None
+
+
+class CameraRenderer:
+    """Renders the gimbal camera into a preallocated RGB buffer, hiding the vehicle itself.
+
+    Parameters
+    ----------
+    model : MjModel
+    camera_id : int
+    width, height : int
+        Output size, px.
+    segmentation : bool
+        Render (object id, object type) instead of colour.
+    """
+
+    def __init__(self, model: mujoco.MjModel, camera_id: int, width: int, height: int, segmentation: bool = False) -> None:
+        self.renderer = mujoco.Renderer(model, height, width)
+        self.camera_id = camera_id
+        self.option = mujoco.MjvOption()
+        self.option.geomgroup[VEHICLE_GROUP] = 0
+        if segmentation:
+            self.renderer.enable_segmentation_rendering()
+            self.buffer = np.empty((height, width, 2), np.int32)
+        else:
+            self.buffer = np.empty((height, width, 3), np.uint8)
+
+    def render(self, data: mujoco.MjData) -> np.ndarray:
+        """Render the current state; returns the internal buffer (overwritten by the next call)."""
+        self.renderer.update_scene(data, camera=self.camera_id, scene_option=self.option)
+        return self.renderer.render(out=self.buffer)
+
+    def close(self) -> None:
+        self.renderer.close()

@@ -1,0 +1,170 @@
+"""Per-frame ground truth: projected target box, visibility, pose and velocity."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import mujoco
+import numpy as np
+
+from .camera import CameraRenderer, Intrinsics, project
+from .trajectory import TargetState
+
+_RING = 16  # samples around round geoms
+
+
+def _unit_sphere(n_lon: int = _RING, n_lat: int = 9) -> np.ndarray:
+    lon = np.linspace(0, 2 * np.pi, n_lon, endpoint=False)
+    lat = np.linspace(-np.pi / 2, np.pi / 2, n_lat)
+    lo, la = np.meshgrid(lon, lat)
+    return np.column_stack([(np.cos(la) * np.cos(lo)).ravel(), (np.cos(la) * np.sin(lo)).ravel(), np.sin(la).ravel()])
+
+
+def geom_surface_points(gtype: int, size: np.ndarray) -> np.ndarray:
+    """Points on a geom's surface, in the geom frame, shape (N, 3), m.
+
+    Boxes give their corners; round shapes a dense ring/sphere sampling,
+    scaled out by 1/cos(pi/16) so the polygon encloses the true outline.
+    """
+    out = 1.0 / np.cos(np.pi / _RING)
+    if gtype == mujoco.mjtGeom.mjGEOM_BOX:
+        sx, sy, sz = size
+        return np.array([[x, y, z] for x in (-sx, sx) for y in (-sy, sy) for z in (-sz, sz)])
+    if gtype == mujoco.mjtGeom.mjGEOM_SPHERE:
+        return _unit_sphere() * size[0] * out
+    if gtype == mujoco.mjtGeom.mjGEOM_ELLIPSOID:
+        return _unit_sphere() * size[:3] * out
+    ang = np.linspace(0, 2 * np.pi, _RING, endpoint=False)
+    ring = np.column_stack([np.cos(ang), np.sin(ang), np.zeros(_RING)]) * size[0] * out
+    if gtype == mujoco.mjtGeom.mjGEOM_CYLINDER:
+        return np.vstack([ring + [0, 0, size[1]], ring - [0, 0, size[1]]])
+    if gtype == mujoco.mjtGeom.mjGEOM_CAPSULE:
+        cap = _unit_sphere() * size[0] * out
+        return np.vstack([cap + [0, 0, size[1]], cap - [0, 0, size[1]]])
+    raise ValueError(f"no surface sampling for geom type {gtype}")
+
+
+@dataclass(frozen=True)
+class FrameTruth:
+    """Ground truth of one frame.
+
+    Attributes
+    ----------
+    box : ndarray, shape (4,)
+        x, y, w, h of the projected target clipped to the image, 1-based px
+        (the UAV123 convention); NaN when nothing of it projects into view.
+    box_unclipped : ndarray, shape (4,)
+        The same before clipping.
+    in_frame : bool
+        The target's centre is in front of the camera and inside the image.
+    visible_fraction : float
+        Visible target pixels / target pixels if unoccluded (low-res
+        segmentation); NaN when not measured this frame.
+    position, velocity : ndarray, shape (3,)
+        Target pose origin and velocity, world frame, m and m/s.
+    yaw : float
+        Target heading, rad.
+    distance : float
+        Camera-to-target-centre distance, m.
+    """
+
+    box: np.ndarray
+    box_unclipped: np.ndarray
+    in_frame: bool
+    visible_fraction: float
+    position: np.ndarray
+    velocity: np.ndarray
+    yaw: float
+    distance: float
+
+
+class GroundTruth:
+    """Projects the target's geometry each frame; measures occlusion at low resolution.
+
+    Parameters
+    ----------
+    model : MjModel
+    target_body : int
+    target_geoms : ndarray of int
+    camera_id : int
+    intrinsics : Intrinsics
+        Full-resolution camera intrinsics.
+    visibility_size : (int, int) or None
+        (width, height) of the segmentation pass; None disables it.
+    """
+
+    def __init__(self, model: mujoco.MjModel, target_body: int, target_geoms: np.ndarray, camera_id: int,
+                 intrinsics: Intrinsics, visibility_size: tuple[int, int] | None = (160, 120)) -> None:
+        self.K = intrinsics
+        self.target_body = target_body
+        self.target_geoms = np.asarray(target_geoms)
+        per_geom = []
+        for g in self.target_geoms:
+            local = geom_surface_points(int(model.geom_type[g]), model.geom_size[g])
+            rot = np.empty(9)
+            mujoco.mju_quat2Mat(rot, model.geom_quat[g])
+            per_geom.append(local @ rot.reshape(3, 3).T + model.geom_pos[g])
+        self._geom_slices = np.cumsum([0] + [len(p) for p in per_geom])
+        self.points_body = np.vstack(per_geom)  # (N, 3) in the target body frame
+        centre = 0.5 * (self.points_body.min(axis=0) + self.points_body.max(axis=0))
+        self.centre_body = centre
+        self._seg = None
+        if visibility_size is not None:
+            self._seg = CameraRenderer(model, camera_id, visibility_size[0], visibility_size[1], segmentation=True)
+            self._seg_K = intrinsics.scaled(*visibility_size)
+            self._mask = np.zeros((visibility_size[1], visibility_size[0]), np.uint8)
+
+    def target_points_world(self, data: mujoco.MjData) -> np.ndarray:
+        """Target surface samples in the world frame, (N, 3), m."""
+        rot = data.xmat[self.target_body].reshape(3, 3)
+        return self.points_body @ rot.T + data.xpos[self.target_body]
+
+    def measure(self, data: mujoco.MjData, cam_pos: np.ndarray, cam_rot: np.ndarray, state: TargetState,
+                visibility: bool = True) -> FrameTruth:
+        """Ground truth for the current ``data`` (call after kinematics are up to date)."""
+        K = self.K
+        pts = self.target_points_world(data)
+        uv, depth = project(pts, cam_pos, cam_rot, K)
+        centre_w = data.xmat[self.target_body].reshape(3, 3) @ self.centre_body + data.xpos[self.target_body]
+        cuv, cdepth = project(centre_w[None, :], cam_pos, cam_rot, K)
+        in_front = depth > 0.05
+        nan4 = np.full(4, np.nan)
+        box, raw = nan4, nan4
+        if in_front.any():
+            p = uv[in_front]
+            lo, hi = p.min(axis=0), p.max(axis=0)
+            if not in_front.all():  # part behind the camera: the outline reaches the border
+                lo, hi = np.minimum(lo, 0.0), np.maximum(hi, [K.width, K.height])
+            raw = np.array([lo[0] + 1, lo[1] + 1, hi[0] - lo[0], hi[1] - lo[1]])
+            clo = np.clip(lo, 0, [K.width, K.height])
+            chi = np.clip(hi, 0, [K.width, K.height])
+            if np.all(chi > clo):
+                box = np.array([clo[0] + 1, clo[1] + 1, chi[0] - clo[0], chi[1] - clo[1]])
+        in_frame = bool(cdepth[0] > 0.05 and 0 <= cuv[0, 0] < K.width and 0 <= cuv[0, 1] < K.height)
+        vis = float("nan")
+        if visibility and self._seg is not None:
+            vis = self._visible_fraction(data, pts, cam_pos, cam_rot) if np.isfinite(box).all() else 0.0
+        return FrameTruth(box=box, box_unclipped=raw, in_frame=in_frame, visible_fraction=vis,
+                          position=np.asarray(state.position, float), velocity=np.asarray(state.velocity, float),
+                          yaw=float(state.yaw), distance=float(np.linalg.norm(centre_w - cam_pos)))
+
+    def _visible_fraction(self, data, pts_world, cam_pos, cam_rot) -> float:
+        seg = self._seg.render(data)
+        hit = (seg[..., 1] == mujoco.mjtObj.mjOBJ_GEOM) & np.isin(seg[..., 0], self.target_geoms)
+        visible = int(np.count_nonzero(hit))
+        uv, depth = project(pts_world, cam_pos, cam_rot, self._seg_K)
+        mask = self._mask
+        mask[:] = 0
+        for a, b in zip(self._geom_slices[:-1], self._geom_slices[1:]):
+            if np.all(depth[a:b] > 0.05):
+                hull = cv2.convexHull(np.round(uv[a:b]).astype(np.int32))
+                cv2.fillConvexPoly(mask, hull, 1)
+        expected = int(np.count_nonzero(mask))
+        if expected == 0:
+            return 0.0 if visible == 0 else 1.0
+        return float(min(visible / expected, 1.0))
+
+    def close(self) -> None:
+        if self._seg is not None:
+            self._seg.close()

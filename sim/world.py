@@ -1,0 +1,241 @@
+"""The simulated world: MuJoCo model and data, named read-outs and kinematic targets."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from scenes.config import SceneConfig
+
+from .layout import Town, build_town
+from .mjcf import GRAVITY, ROTOR_ANGLES_DEG, ROTOR_YAW_SIGN, Composition, compose, fill_textures
+from .trajectory import (PathTrajectory, TargetState, catmull_rom, offset_right, round_corners, s_from_curvature,
+                         s_from_time_profile)
+
+_ACCEL_MPS2 = 2.0  # random-walk acceleration limit, m/s^2
+
+
+class SimulationDiverged(RuntimeError):
+    """The physics became invalid (NaN state, crash, instability)."""
+
+
+@dataclass(frozen=True)
+class RotorGeometry:
+    """Where the rotors are and how their thrust maps to body torques."""
+
+    positions: np.ndarray  # (4, 2) x, y in the body frame, m
+    yaw_moment: np.ndarray  # (4,) yaw torque per newton of thrust, m (signed)
+    max_thrust: float  # per rotor, N
+    hover_thrust: float  # per rotor for the whole vehicle's weight, N
+
+
+def _streams(seed: int, n: int) -> list[np.random.Generator]:
+    return [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(n)]
+
+
+def _trajectory_for(cfg: SceneConfig, town: Town, rng: np.random.Generator) -> PathTrajectory:
+    traj = cfg.target.trajectory
+    z0 = traj.altitude_m
+    if traj.kind == "waypoints":
+        pts = np.array([(w[0], w[1], w[2] if len(w) == 3 else z0) for w in traj.waypoints], float)
+        curve = catmull_rom(pts, traj.closed)
+        s_of_t = s_from_time_profile(traj.speed_profile, cfg.duration_s)
+        return PathTrajectory(curve, traj.closed, s_of_t)
+    return random_walk_trajectory(town, rng, traj.cruise_speed_mps, traj.turn_speed_mps, cfg.duration_s,
+                                  lane_offset=town.road_width / 4 if cfg.target.kind != "person" else town.road_width / 2 + 1.0,
+                                  altitude=z0)
+
+
+def random_walk_trajectory(town: Town, rng: np.random.Generator, cruise: float, turn: float, duration_s: float,
+                           lane_offset: float, altitude: float = 0.0) -> PathTrajectory:
+    """A seeded random walk on the road grid, driven in the right-hand lane."""
+    nodes = town.random_walk(rng, min_length_m=cruise * duration_s + 40.0)
+    lane = offset_right(nodes, lane_offset)
+    pts = round_corners(lane, radius=min(6.0, town.road_width))
+    curve = catmull_rom(np.column_stack([pts, np.full(len(pts), altitude)]), closed=False)
+    return PathTrajectory(curve, False, s_from_curvature(curve, cruise, turn, _ACCEL_MPS2, duration_s))
+
+
+def _yaw_quat(yaw: float) -> np.ndarray:
+    return np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
+
+
+class World:
+    """A built scene: model, data and the kinematics of everything that moves.
+
+    Parameters
+    ----------
+    cfg : SceneConfig
+
+    Notes
+    -----
+    All MuJoCo name lookups happen here, once. The seed drives the layout,
+    textures, target and distractor paths through independent streams.
+    """
+
+    def __init__(self, cfg: SceneConfig) -> None:
+        self.cfg = cfg
+        layout_rng, compose_rng, tex_rng, target_rng, traffic_rng = _streams(cfg.seed, 5)
+        self.town = build_town(cfg.environment, layout_rng)
+        self.composition: Composition = compose(cfg, self.town, compose_rng)
+        self.model = mujoco.MjModel.from_xml_string(self.composition.xml)
+        fill_textures(self.model, self.composition, self.town, cfg, tex_rng)
+        self.data = mujoco.MjData(self.model)
+        m = self.model
+        name = lambda kind, n: mujoco.mj_name2id(m, kind, n)  # noqa: E731
+        self.uav_body = name(mujoco.mjtObj.mjOBJ_BODY, "uav")
+        self.camera_id = name(mujoco.mjtObj.mjOBJ_CAMERA, "gimbal_cam")
+        self.target_body = name(mujoco.mjtObj.mjOBJ_BODY, "target")
+        self.target_mocap = int(m.body_mocapid[self.target_body])
+        self.target_geoms = np.flatnonzero(m.geom_bodyid == self.target_body)
+        pan, tilt = name(mujoco.mjtObj.mjOBJ_JOINT, "pan"), name(mujoco.mjtObj.mjOBJ_JOINT, "tilt")
+        self._pan_q, self._tilt_q = int(m.jnt_qposadr[pan]), int(m.jnt_qposadr[tilt])
+        self._pan_v, self._tilt_v = int(m.jnt_dofadr[pan]), int(m.jnt_dofadr[tilt])
+        self.pan_range = tuple(m.jnt_range[pan])
+        self.tilt_range = tuple(m.jnt_range[tilt])
+        self.motor_ids = np.array([name(mujoco.mjtObj.mjOBJ_ACTUATOR, f"motor{i}") for i in range(4)])
+        self.servo_ids = np.array([name(mujoco.mjtObj.mjOBJ_ACTUATOR, f"{j}_servo") for j in ("pan", "tilt")])
+        self.motor_act = np.array([m.actuator_actadr[i] for i in self.motor_ids])
+        self.mass = float(m.body_subtreemass[self.uav_body])
+        max_thrust = float(m.actuator_ctrlrange[self.motor_ids[0], 1])
+        self.rotors = RotorGeometry(
+            positions=np.array([[self.cfg.vehicle.arm_m * math.cos(math.radians(a)),
+                                 self.cfg.vehicle.arm_m * math.sin(math.radians(a))] for a in ROTOR_ANGLES_DEG]),
+            yaw_moment=np.array(ROTOR_YAW_SIGN) * cfg.vehicle.yaw_moment_per_thrust_m,
+            max_thrust=max_thrust, hover_thrust=self.mass * GRAVITY / 4)
+        self.servo_rate_limit = float(m.actuator_ctrlrange[self.servo_ids[0], 1])
+        self._drag = np.asarray(cfg.vehicle.drag_ns_per_m, float)
+        self.dt = float(m.opt.timestep)
+
+        self.target_path = _trajectory_for(cfg, self.town, target_rng)
+        self.traffic = [(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n),
+                         random_walk_trajectory(self.town, rng, float(rng.uniform(4, 8)), 3.0, cfg.duration_s,
+                                                lane_offset=self.town.road_width / 4))
+                        for n, rng in zip(self.composition.distractor_cars,
+                                          _streams(int(traffic_rng.integers(2**31)), len(self.composition.distractor_cars)))]
+        walker_rngs = _streams(int(traffic_rng.integers(2**31)), len(self.composition.distractor_people))
+        self.traffic += [(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n),
+                          random_walk_trajectory(self.town, rng, float(rng.uniform(0.9, 1.6)), 0.8, cfg.duration_s,
+                                                 lane_offset=self.town.road_width / 2 + 1.0))
+                         for n, rng in zip(self.composition.distractor_people, walker_rngs)]
+        self._traffic_mocap = [int(m.body_mocapid[b]) for b, _ in self.traffic]
+        from .layout import shadow_offset
+
+        self._shadow_offset = shadow_offset(cfg.environment)
+        self._shadows = [(int(m.body_mocapid[name(mujoco.mjtObj.mjOBJ_BODY, f"{body}_shadow")]),
+                          int(m.body_mocapid[name(mujoco.mjtObj.mjOBJ_BODY, body)]), height)
+                         for body, height in self.composition.shadow_casters]
+        self._base_sun = m.light_diffuse[0].copy()
+        self.reset()
+
+    # -------------------------------------------------------------- state
+    def reset(self) -> None:
+        """Initial state: hovering at the start pose with motors spun up, gimbal at its start angles."""
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        d.qpos[self._pan_q] = math.radians(self.cfg.gimbal.start_pan_deg)
+        d.qpos[self._tilt_q] = math.radians(self.cfg.gimbal.start_tilt_deg)
+        d.act[self.motor_act] = self.rotors.hover_thrust
+        d.ctrl[self.motor_ids] = self.rotors.hover_thrust
+        self.update_kinematics(0.0)
+        mujoco.mj_forward(m, d)
+
+    @property
+    def time(self) -> float:
+        return float(self.data.time)
+
+    def set_motor_thrusts(self, thrusts: np.ndarray) -> None:
+        """Commanded thrust per rotor, N (clipped to the actuator range by MuJoCo)."""
+        self.data.ctrl[self.motor_ids] = thrusts
+
+    def set_gimbal_rates(self, pan_rate: float, tilt_rate: float) -> None:
+        """Commanded gimbal joint rates, rad/s (clipped to the servo limit)."""
+        self.data.ctrl[self.servo_ids[0]] = pan_rate
+        self.data.ctrl[self.servo_ids[1]] = tilt_rate
+
+    def update_kinematics(self, t: float) -> None:
+        """Move the target and distractors to time ``t`` and vary the light."""
+        d = self.data
+        st = self.target_path.state(t)
+        d.mocap_pos[self.target_mocap] = st.position
+        d.mocap_quat[self.target_mocap] = _yaw_quat(st.yaw)
+        for mid, (_, path) in zip(self._traffic_mocap, self.traffic):
+            s = path.state(t)
+            d.mocap_pos[mid] = s.position
+            d.mocap_quat[mid] = _yaw_quat(s.yaw)
+        for shadow_mid, mover_mid, height in self._shadows:
+            pos = d.mocap_pos[mover_mid]
+            # a mover's shadow starts under it and stretches away from the sun; airborne ones fall further
+            d.mocap_pos[shadow_mid, :2] = pos[:2] + (pos[2] + 0.5 * height) * self._shadow_offset
+            d.mocap_pos[shadow_mid, 2] = 0.004
+            d.mocap_quat[shadow_mid] = d.mocap_quat[mover_mid]
+        env = self.cfg.environment
+        if env.light_change_period_s > 0 and env.light_change_amplitude > 0:
+            gain = 1.0 + env.light_change_amplitude * math.sin(2 * math.pi * t / env.light_change_period_s)
+            self.model.light_diffuse[0] = self._base_sun * gain
+
+    def step(self, n: int, external_force: np.ndarray | None = None) -> None:
+        """Advance ``n`` physics steps with linear drag (and an optional extra world force, N).
+
+        Raises
+        ------
+        SimulationDiverged
+            On a NaN state, a crash into the ground or MuJoCo instability warnings.
+        """
+        d, m = self.data, self.model
+        for _ in range(n):
+            force = -self._drag * d.qvel[0:3]
+            if external_force is not None:
+                force = force + external_force
+            d.xfrc_applied[self.uav_body, 0:3] = force
+            mujoco.mj_step(m, d)
+        if not np.all(np.isfinite(d.qpos)) or not np.all(np.isfinite(d.qvel)):
+            raise SimulationDiverged(f"NaN state at t={d.time:.3f}")
+        if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
+            raise SimulationDiverged(f"MuJoCo instability (bad qacc) at t={d.time:.3f}")
+        if d.qpos[2] < 0.15:
+            raise SimulationDiverged(f"crash into the ground at t={d.time:.3f}")
+
+    # ----------------------------------------------------------- read-outs
+    def uav_position(self) -> np.ndarray:
+        """(3,) world position, m."""
+        return self.data.qpos[0:3].copy()
+
+    def uav_rotation(self) -> np.ndarray:
+        """(3, 3) body-to-world rotation."""
+        return self.data.xmat[self.uav_body].reshape(3, 3).copy()
+
+    def uav_quat(self) -> np.ndarray:
+        """(4,) w, x, y, z."""
+        return self.data.qpos[3:7].copy()
+
+    def uav_velocity(self) -> np.ndarray:
+        """(3,) world linear velocity, m/s."""
+        return self.data.qvel[0:3].copy()
+
+    def uav_body_rates(self) -> np.ndarray:
+        """(3,) body-frame angular velocity, rad/s."""
+        return self.data.qvel[3:6].copy()
+
+    def gimbal_angles(self) -> tuple[float, float]:
+        """(pan, tilt) joint angles, rad; positive tilt looks down."""
+        return float(self.data.qpos[self._pan_q]), float(self.data.qpos[self._tilt_q])
+
+    def gimbal_rates(self) -> tuple[float, float]:
+        """(pan, tilt) joint rates, rad/s."""
+        return float(self.data.qvel[self._pan_v]), float(self.data.qvel[self._tilt_v])
+
+    def camera_pose(self) -> tuple[np.ndarray, np.ndarray]:
+        """Camera position (3,) and rotation (3, 3) whose columns are its x (right), y (up), z (backward) axes."""
+        return self.data.cam_xpos[self.camera_id].copy(), self.data.cam_xmat[self.camera_id].reshape(3, 3).copy()
+
+    def target_state(self, t: float | None = None) -> TargetState:
+        """Target kinematics at ``t`` (default: now)."""
+        return self.target_path.state(self.time if t is None else t)
+
+    def motor_thrusts(self) -> np.ndarray:
+        """(4,) current (lagged) rotor thrusts, N."""
+        return self.data.act[self.motor_act].copy()

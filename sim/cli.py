@@ -60,6 +60,35 @@ def _cmd_assets_fetch(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_scenes(args: argparse.Namespace) -> int:
+    from scenes.loader import SceneError, list_scene_names, load_scene
+
+    for name in list_scene_names():
+        try:
+            cfg = load_scene(name)
+            print(f"{name:16s} {cfg.target.kind:7s} {cfg.duration_s:5.0f} s  {cfg.description}")
+        except SceneError as exc:
+            print(f"{name:16s} INVALID: {exc}")
+    return 0
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    import json
+
+    from tqdm import tqdm
+
+    from scenes.loader import load_scene
+    from sim.frames import render_sequence
+
+    cfg = load_scene(args.scene)
+    out = Path(args.out)
+    with tqdm(total=args.frames, desc=f"render {cfg.name}", unit="fr", disable=args.quiet) as bar:
+        rows = render_sequence(cfg, args.frames, out, progress=bar.update)
+    (out / "truth.json").write_text(json.dumps(rows, indent=1))
+    print(f"wrote {len(rows)} frames with the ground-truth box to {out}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="uavtrack", description="UAV closed-loop visual tracking testbed")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -72,6 +101,16 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--cn-table", help="Color Names .npy (default $UAVTRACK_CN_TABLE or the user cache)")
     bench.add_argument("--quiet", action="store_true", help="no progress bars")
     bench.set_defaults(func=_cmd_bench)
+
+    scenes = sub.add_parser("scenes", help="list the shipped scenes")
+    scenes.set_defaults(func=_cmd_scenes)
+
+    render = sub.add_parser("render", help="render a scene's frames with the ground-truth box drawn")
+    render.add_argument("scene", help="scene name or path to a .toml file")
+    render.add_argument("--frames", type=int, default=30, help="number of frames (default 30)")
+    render.add_argument("--out", default="render_out", help="output folder")
+    render.add_argument("--quiet", action="store_true", help="no progress bar")
+    render.set_defaults(func=_cmd_render)
 
     assets = sub.add_parser("assets", help="manage downloaded data assets")
     assets_sub = assets.add_subparsers(dest="assets_command", required=True)
@@ -86,10 +125,18 @@ def main(argv: list[str] | None = None) -> int:
     from tracker.errors import TrackerError
 
     args = build_parser().parse_args(argv)
+    errors: tuple[type[BaseException], ...] = (CLIError, TrackerError)
+    if args.command in ("scenes", "render", "run", "sweep", "export"):
+        import sim  # noqa: F401  (MUJOCO_GL default before mujoco loads)
+        from scenes.loader import SceneError
+        from sim.camera import RenderError
+        from sim.world import SimulationDiverged
+
+        errors = errors + (SceneError, RenderError, SimulationDiverged)
     warnings.simplefilter("default")
     try:
         return args.func(args)
-    except (CLIError, TrackerError) as exc:
+    except errors as exc:
         print(f"uavtrack {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:

@@ -80,6 +80,8 @@ def _vehicle(cfg: SceneConfig) -> tuple[str, str]:
         f'<inertial pos="0 0 0" mass="{gb.tilt_link_mass_kg}" diaginertia="6e-5 8e-5 6e-5"/>',
         models.geom("box", (0.035, 0.03, 0.03), (0, 0, 0), "0.12 0.12 0.12 1", group=g),
         f'<camera name="gimbal_cam" pos="0.036 0 0" xyaxes="0 -1 0 0 0 1" fovy="{fovy:.6f}"/>',
+        # re-aimed and zoomed every frame by sim.truth to measure occlusion at a useful resolution
+        f'<camera name="truth_cam" pos="0.036 0 0" xyaxes="0 -1 0 0 0 1" fovy="{fovy:.6f}"/>',
         '</body>', '</body>', '</body>',
     ]
     total = v.mass_kg + gb.pan_link_mass_kg + gb.tilt_link_mass_kg

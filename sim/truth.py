@@ -12,6 +12,7 @@ from .camera import CameraRenderer, Intrinsics, project
 from .trajectory import TargetState
 
 _RING = 16  # samples around round geoms
+_GEOM = int(mujoco.mjtObj.mjOBJ_GEOM)  # plain int: comparing arrays with the enum object is slow
 
 
 def _unit_sphere(n_lon: int = _RING, n_lat: int = 9) -> np.ndarray:
@@ -87,14 +88,17 @@ class GroundTruth:
     model : MjModel
     target_body : int
     target_geoms : ndarray of int
-    camera_id : int
+    truth_camera_id : int
+        A spare camera that is re-aimed at the target and zoomed to it each
+        frame, so occlusion is measured at a useful resolution however small
+        the target is on screen.
     intrinsics : Intrinsics
         Full-resolution camera intrinsics.
     visibility_size : (int, int) or None
         (width, height) of the segmentation pass; None disables it.
     """
 
-    def __init__(self, model: mujoco.MjModel, target_body: int, target_geoms: np.ndarray, camera_id: int,
+    def __init__(self, model: mujoco.MjModel, target_body: int, target_geoms: np.ndarray, truth_camera_id: int,
                  intrinsics: Intrinsics, visibility_size: tuple[int, int] | None = (160, 120)) -> None:
         self.K = intrinsics
         self.target_body = target_body
@@ -110,9 +114,11 @@ class GroundTruth:
         centre = 0.5 * (self.points_body.min(axis=0) + self.points_body.max(axis=0))
         self.centre_body = centre
         self._seg = None
+        self._model = model
+        self._truth_cam = truth_camera_id
         if visibility_size is not None:
-            self._seg = CameraRenderer(model, camera_id, visibility_size[0], visibility_size[1], segmentation=True)
-            self._seg_K = intrinsics.scaled(*visibility_size)
+            self._seg = CameraRenderer(model, truth_camera_id, visibility_size[0], visibility_size[1], segmentation=True)
+            self._seg_size = visibility_size
             self._mask = np.zeros((visibility_size[1], visibility_size[0]), np.uint8)
 
     def target_points_world(self, data: mujoco.MjData) -> np.ndarray:
@@ -149,17 +155,39 @@ class GroundTruth:
                           position=np.asarray(state.position, float), velocity=np.asarray(state.velocity, float),
                           yaw=float(state.yaw), distance=float(np.linalg.norm(centre_w - cam_pos)))
 
+    def _aim_truth_camera(self, data, pts_world, cam_pos, cam_rot) -> tuple[Intrinsics, np.ndarray]:
+        """Point the spare camera at the target, zoomed to fit it; returns its intrinsics and rotation."""
+        w, h = self._seg_size
+        forward = pts_world.mean(axis=0) - cam_pos
+        forward /= np.linalg.norm(forward)
+        right = np.cross(forward, cam_rot[:, 1])
+        right /= np.linalg.norm(right)
+        up = np.cross(right, forward)
+        rot = np.column_stack([right, up, -forward])
+        pc = (pts_world - cam_pos) @ rot
+        depth = np.maximum(-pc[:, 2], 1e-6)
+        tan_x = np.abs(pc[:, 0] / depth).max()
+        tan_y = np.abs(pc[:, 1] / depth).max()
+        half = 1.15 * max(tan_y, tan_x * h / w)
+        fovy = float(np.clip(np.degrees(2 * np.arctan(half)), 0.5, 150.0))
+        data.cam_xpos[self._truth_cam] = cam_pos
+        data.cam_xmat[self._truth_cam] = rot.reshape(-1)
+        self._model.cam_fovy[self._truth_cam] = fovy
+        fy = (h / 2) / np.tan(np.radians(fovy) / 2)
+        return Intrinsics(w, h, fy, fy, w / 2, h / 2), rot
+
     def _visible_fraction(self, data, pts_world, cam_pos, cam_rot) -> float:
+        K, rot = self._aim_truth_camera(data, pts_world, cam_pos, cam_rot)
         seg = self._seg.render(data)
-        hit = (seg[..., 1] == mujoco.mjtObj.mjOBJ_GEOM) & np.isin(seg[..., 0], self.target_geoms)
+        hit = (seg[..., 1] == _GEOM) & np.isin(seg[..., 0], self.target_geoms)
         visible = int(np.count_nonzero(hit))
-        uv, depth = project(pts_world, cam_pos, cam_rot, self._seg_K)
+        uv, depth = project(pts_world, cam_pos, rot, K)
         mask = self._mask
         mask[:] = 0
         for a, b in zip(self._geom_slices[:-1], self._geom_slices[1:]):
             if np.all(depth[a:b] > 0.05):
-                hull = cv2.convexHull(np.round(uv[a:b]).astype(np.int32))
-                cv2.fillConvexPoly(mask, hull, 1)
+                hull = cv2.convexHull(np.round(uv[a:b] * 16).astype(np.int32))
+                cv2.fillConvexPoly(mask, hull, 1, shift=4)
         expected = int(np.count_nonzero(mask))
         if expected == 0:
             return 0.0 if visible == 0 else 1.0

@@ -88,6 +88,7 @@ class World:
         name = lambda kind, n: mujoco.mj_name2id(m, kind, n)  # noqa: E731
         self.uav_body = name(mujoco.mjtObj.mjOBJ_BODY, "uav")
         self.camera_id = name(mujoco.mjtObj.mjOBJ_CAMERA, "gimbal_cam")
+        self.truth_camera_id = name(mujoco.mjtObj.mjOBJ_CAMERA, "truth_cam")
         self.target_body = name(mujoco.mjtObj.mjOBJ_BODY, "target")
         self.target_mocap = int(m.body_mocapid[self.target_body])
         self.target_geoms = np.flatnonzero(m.geom_bodyid == self.target_body)
@@ -186,11 +187,15 @@ class World:
             On a NaN state, a crash into the ground or MuJoCo instability warnings.
         """
         d, m = self.data, self.model
+        b = self.uav_body
         for _ in range(n):
             force = -self._drag * d.qvel[0:3]
             if external_force is not None:
                 force = force + external_force
-            d.xfrc_applied[self.uav_body, 0:3] = force
+            # xfrc_applied acts at the airframe's COM; move it to the whole vehicle's COM (gimbal included)
+            lever = d.subtree_com[b] - d.xipos[b]
+            d.xfrc_applied[b, 0:3] = force
+            d.xfrc_applied[b, 3:6] = np.cross(lever, force)
             mujoco.mj_step(m, d)
         if not np.all(np.isfinite(d.qpos)) or not np.all(np.isfinite(d.qvel)):
             raise SimulationDiverged(f"NaN state at t={d.time:.3f}")

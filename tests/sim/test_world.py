@@ -1,0 +1,182 @@
+import hashlib
+
+import mujoco
+import numpy as np
+import pytest
+
+from scenes.loader import load_scene
+from sim.camera import CameraRenderer, Intrinsics, project
+from sim.truth import GroundTruth
+from sim.world import World
+
+
+@pytest.fixture(scope="module")
+def world(small_scene):
+    return World(small_scene)
+
+
+def test_vehicle_parameters(world):
+    cfg = world.cfg.vehicle
+    assert 1.2 <= world.mass <= 1.8
+    assert abs(4 * world.rotors.max_thrust / (world.mass * 9.81) - cfg.thrust_to_weight) < 1e-6
+    # motor lag is MuJoCo actuator dynamics (a first-order filter), not Python
+    m = world.model
+    assert all(m.actuator_dyntype[i] == mujoco.mjtDyn.mjDYN_FILTER for i in world.motor_ids)
+    assert np.allclose(m.actuator_dynprm[world.motor_ids, 0], cfg.motor_tau_s)
+    yaw = m.actuator_gear[world.motor_ids, 5]
+    assert np.isclose(yaw.sum(), 0) and np.all(np.abs(yaw) == cfg.yaw_moment_per_thrust_m)
+
+
+def test_hover_drifts_less_than_1cm_in_5s(world):
+    world.reset()
+    start = world.uav_position()
+    world.set_motor_thrusts(np.full(4, world.rotors.hover_thrust))
+    world.set_gimbal_rates(0.0, 0.0)
+    steps = int(5.0 / world.dt)
+    world.step(steps)
+    assert np.linalg.norm(world.uav_position() - start) < 0.01
+
+
+def test_motor_lag_time_constant(world):
+    world.reset()
+    tau = world.cfg.vehicle.motor_tau_s
+    target = world.rotors.hover_thrust * 1.5
+    world.set_motor_thrusts(np.full(4, target))
+    world.step(int(round(tau / world.dt)))
+    rise = (world.motor_thrusts()[0] - world.rotors.hover_thrust) / (target - world.rotors.hover_thrust)
+    assert abs(rise - (1 - np.exp(-1))) < 0.03
+
+
+def test_linear_drag_decays_velocity(world):
+    world.reset()
+    world.data.qvel[0] = 5.0
+    world.step(int(1.0 / world.dt))
+    # m dv/dt = -c v: v(1 s) = 5 exp(-c/m)
+    expect = 5.0 * np.exp(-world.cfg.vehicle.drag_ns_per_m[0] / world.mass)
+    assert abs(world.uav_velocity()[0] - expect) < 0.05
+
+
+def test_gimbal_rate_limit(world):
+    world.reset()
+    world.set_gimbal_rates(100.0, 0.0)  # far beyond the limit
+    world.step(int(0.3 / world.dt))
+    rate = world.gimbal_rates()[0]
+    assert rate <= world.servo_rate_limit * 1.001 and rate > 0.5 * world.servo_rate_limit
+
+
+def test_intrinsics_from_fov():
+    K = Intrinsics.from_fov(640, 480, 65.0)
+    assert np.isclose(2 * np.degrees(np.arctan(320 / K.fx)), 65.0)
+    assert (K.cx, K.cy) == (320, 240) and K.fx == K.fy
+
+
+@pytest.mark.rendering
+def test_known_point_projects_within_1px():
+    xml = """<mujoco><visual><global offwidth="640" offheight="480"/><headlight ambient="1 1 1"/></visual>
+    <worldbody><camera name="c" pos="0.3 -0.2 5" xyaxes="0.96 0.28 0 -0.2 0.68 0.7" fovy="{fovy}"/>
+    <geom type="sphere" size="0.03" pos="1.1 2.7 0.4" rgba="1 1 1 1"/></worldbody></mujoco>"""
+    K = Intrinsics.from_fov(640, 480, 65.0)
+    model = mujoco.MjModel.from_xml_string(xml.format(fovy=K.vfov_deg))
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    cam = CameraRenderer(model, 0, 640, 480)
+    img = cam.render(data)
+    ys, xs = np.nonzero(img[..., 0] > 40)
+    measured = np.array([xs.mean() + 0.5, ys.mean() + 0.5])  # pixel centres, continuous coordinates
+    uv, depth = project(np.array([[1.1, 2.7, 0.4]]), data.cam_xpos[0], data.cam_xmat[0].reshape(3, 3), K)
+    assert depth[0] > 0
+    assert np.linalg.norm(uv[0] - measured) < 1.0
+
+
+def _iou(a, b):
+    x1, y1 = max(a[0], b[0]), max(a[1], b[1])
+    x2, y2 = min(a[0] + a[2], b[0] + b[2]), min(a[1] + a[3], b[1] + b[3])
+    inter = max(0, x2 - x1) * max(0, y2 - y1)
+    return inter / (a[2] * a[3] + b[2] * b[3] - inter)
+
+
+def _look_at_target(world, t, back=14.0, up=12.0):
+    world.update_kinematics(t)
+    st = world.target_state(t)
+    heading = np.array([np.cos(st.yaw), np.sin(st.yaw), 0])
+    pos = st.position - back * heading + [0, 0, up]
+    world.data.qpos[0:3] = pos
+    world.data.qpos[3:7] = [np.cos(st.yaw / 2), 0, 0, np.sin(st.yaw / 2)]
+    world.data.qpos[world._tilt_q] = np.arctan2(up, back)
+    mujoco.mj_forward(world.model, world.data)
+    return st
+
+
+@pytest.mark.rendering
+@pytest.mark.parametrize("scene", ["chase_car", "person_walk", "drone_chase"])
+def test_projected_box_matches_full_resolution_segmentation(scene):
+    cfg = load_scene(scene, {"environment.texture_px": 512, "environment.trees": 0, "environment.buildings_per_block": 0,
+                             "environment.distractor_cars": 0, "environment.pedestrians": 0})
+    world = World(cfg)
+    c = cfg.camera
+    K = Intrinsics.from_fov(c.width, c.height, c.hfov_deg)
+    truth = GroundTruth(world.model, world.target_body, world.target_geoms, world.truth_camera_id, K)
+    seg = CameraRenderer(world.model, world.camera_id, c.width, c.height, segmentation=True)
+    back, up = cfg.chase.standoff_distance_m, cfg.chase.standoff_height_m
+    for t in (5.0, 20.0):
+        st = _look_at_target(world, t, back, up)
+        pos, rot = world.camera_pose()
+        ft = truth.measure(world.data, pos, rot, st)
+        s = seg.render(world.data)
+        ys, xs = np.nonzero((s[..., 1] == mujoco.mjtObj.mjOBJ_GEOM) & np.isin(s[..., 0], world.target_geoms))
+        seg_box = (xs.min() + 1, ys.min() + 1, xs.max() - xs.min() + 1, ys.max() - ys.min() + 1)
+        assert ft.in_frame and _iou(ft.box, seg_box) >= 0.9, (scene, t, ft.box, seg_box)
+        assert ft.visible_fraction > 0.85
+
+
+@pytest.mark.rendering
+def test_occluded_target_has_low_visible_fraction(small_scene):
+    world = World(small_scene)
+    K = Intrinsics.from_fov(small_scene.camera.width, small_scene.camera.height, small_scene.camera.hfov_deg)
+    truth = GroundTruth(world.model, world.target_body, world.target_geoms, world.truth_camera_id, K)
+    st = _look_at_target(world, 5.0)
+    pos, rot = world.camera_pose()
+    clear = truth.measure(world.data, pos, rot, st).visible_fraction
+    # drop a building between camera and target
+    bid = mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_GEOM, "building0")
+    world.model.geom_pos[bid] = 0.5 * (pos + st.position)
+    world.model.geom_size[bid] = [3, 3, 3]
+    mujoco.mj_forward(world.model, world.data)
+    blocked = truth.measure(world.data, pos, rot, st).visible_fraction
+    assert clear > 0.85 and blocked < 0.2
+
+
+@pytest.mark.rendering
+def test_same_seed_same_frame_hash(small_scene):
+    def frame_hash(cfg):
+        world = World(cfg)
+        cam = CameraRenderer(world.model, world.camera_id, cfg.camera.width, cfg.camera.height)
+        for k in range(20):
+            world.update_kinematics(world.time)
+            world.set_motor_thrusts(np.full(4, world.rotors.hover_thrust * (1 + 0.01 * np.sin(k))))
+            world.step(5)
+        world.update_kinematics(world.time)
+        mujoco.mj_forward(world.model, world.data)
+        return hashlib.sha256(cam.render(world.data).tobytes()).hexdigest()
+
+    from dataclasses import replace
+
+    assert frame_hash(small_scene) == frame_hash(small_scene)
+    assert frame_hash(small_scene) != frame_hash(replace(small_scene, seed=small_scene.seed + 1))
+
+
+@pytest.mark.rendering
+def test_render_command_writes_frames_with_truth(tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    import cv2
+
+    res = subprocess.run([sys.executable, "-m", "sim.cli", "render", "chase_car", "--frames", "3", "--out", str(tmp_path),
+                          "--quiet"], capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stderr
+    img = cv2.imread(str(tmp_path / "000003.png"))
+    assert img.shape == (480, 640, 3) and img.std() > 20  # textured, not a flat test card
+    rows = json.loads((tmp_path / "truth.json").read_text())
+    assert len(rows) == 3 and all(r["in_frame"] and r["visible_fraction"] > 0.8 for r in rows)

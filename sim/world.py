@@ -178,6 +178,11 @@ class World:
             gain = 1.0 + env.light_change_amplitude * math.sin(2 * math.pi * t / env.light_change_period_s)
             self.model.light_diffuse[0] = self._base_sun * gain
 
+    def sync_kinematics(self) -> None:
+        """Recompute positions, cameras and lights from qpos and mocap (after mj_step they lag one step)."""
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_camlight(self.model, self.data)
+
     def step(self, n: int, external_force: np.ndarray | None = None) -> None:
         """Advance ``n`` physics steps with linear drag (and an optional extra world force, N).
 

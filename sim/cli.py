@@ -89,6 +89,58 @@ def _cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_run(args: argparse.Namespace) -> int:
+    import signal
+
+    from tqdm import tqdm
+
+    from scenes.loader import load_scene
+    from sim.runner import ClosedLoop, RunOptions, default_run_dir, write_summary
+    from tracker.registry import TRACKER_NAMES
+
+    if args.tracker not in TRACKER_NAMES + ("oracle",):
+        raise CLIError(f"unknown tracker {args.tracker!r}; known: {', '.join(TRACKER_NAMES + ('oracle',))}")
+    if args.duration is not None and args.duration <= 0:
+        raise CLIError(f"--duration must be positive, got {args.duration}")
+    if args.onboard_speed <= 0:
+        raise CLIError(f"--onboard-speed must be positive, got {args.onboard_speed}")
+    overrides = {"seed": args.seed} if args.seed is not None else {}
+    cfg = load_scene(args.scene, overrides)
+    out = Path(args.out) if args.out else default_run_dir(Path("runs"), cfg, args.tracker)
+    options = RunOptions(tracker=args.tracker, duration_s=args.duration, realtime=args.realtime,
+                         onboard_speed=args.onboard_speed, cn_table=args.cn_table or "auto")
+    # SIGTERM ends the run like Ctrl-C: what was recorded is still written
+    signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
+    loop = ClosedLoop(cfg, options)
+    duration = args.duration if args.duration is not None else cfg.duration_s
+    n_frames = int(round(duration * cfg.rates.camera_hz))
+    with tqdm(total=n_frames, desc=f"{cfg.name} {args.tracker}", unit="fr", disable=args.quiet) as bar:
+        def progress(rec, wall):
+            bar.update(1)
+            if len(rec) % 15 == 0:
+                bar.set_postfix(rtf=f"{len(rec) / cfg.rates.camera_hz / max(wall, 1e-9):.2f}",
+                                in_frame=f"{sum(rec.in_frame) / len(rec):.3f}")
+        record = loop.run(progress=progress)
+    summary = write_summary(record, out)
+    tr, cl, rt = summary["tracking"], summary["closed_loop"], summary["runtime"]
+
+    def fmt(v, spec):
+        return "n/a" if v is None else format(v, spec)
+
+    print(f"\n{cfg.name} with {args.tracker}, seed {cfg.seed}: {len(record)}/{n_frames} frames -> {out}")
+    print(f"  tracking     precision {fmt(tr['precision'], '.3f')}  auc {fmt(tr['auc'], '.3f')}  "
+          f"centre error {fmt(tr['mean_center_error_px'], '.1f')} px")
+    print(f"  closed loop  in-frame {fmt(cl['in_frame_ratio'], '.3f')}  centre offset rms {fmt(cl['center_offset_rms_px'], '.1f')} px  "
+          f"standoff rms {fmt(cl['standoff_error_rms_m'], '.2f')} m  losses {cl['track_losses']} ({cl['lost_seconds']:.1f} s)")
+    print(f"  runtime      {rt['sim_seconds']:.1f} s simulated in {rt['wall_seconds']:.1f} s "
+          f"(x{fmt(rt['realtime_factor'], '.2f')} real time), tracker {fmt(rt['tracker_fps'], '.0f')} fps, "
+          f"render {fmt(rt['render_fps'], '.0f')} fps{'' if summary['deterministic'] else '  [realtime mode: non-deterministic]'}")
+    if record.error:
+        print(f"uavtrack run: error: {record.error} (partial results written to {out})", file=sys.stderr)
+        return 130 if record.error == "interrupted" else EXIT_BAD_INPUT
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="uavtrack", description="UAV closed-loop visual tracking testbed")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -101,6 +153,21 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--cn-table", help="Color Names .npy (default $UAVTRACK_CN_TABLE or the user cache)")
     bench.add_argument("--quiet", action="store_true", help="no progress bars")
     bench.set_defaults(func=_cmd_bench)
+
+    run = sub.add_parser("run", help="fly a scene in closed loop with a tracker")
+    run.add_argument("scene", nargs="?", default="chase_car", help="scene name or .toml path (default chase_car)")
+    run.add_argument("--tracker", default="cpcf", help="tracker name, or 'oracle' for ground-truth boxes")
+    run.add_argument("--seed", type=int, default=None, help="override the scene seed")
+    run.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the scene's)")
+    run.add_argument("--out", default=None, help="run folder (default runs/<scene>-<tracker>-<seed>-<time>/)")
+    run.add_argument("--realtime", action="store_true",
+                     help="delay results by measured compute time and skip frames while busy (non-deterministic)")
+    run.add_argument("--onboard-speed", type=float, default=1.0,
+                     help="with --realtime: how many times slower the onboard computer is than this one")
+    run.add_argument("--no-rrd", action="store_true", help="do not write a rerun log")
+    run.add_argument("--cn-table", help="Color Names .npy (default $UAVTRACK_CN_TABLE or the user cache)")
+    run.add_argument("--quiet", action="store_true", help="no progress bar")
+    run.set_defaults(func=_cmd_run)
 
     scenes = sub.add_parser("scenes", help="list the shipped scenes")
     scenes.set_defaults(func=_cmd_scenes)

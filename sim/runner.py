@@ -250,6 +250,8 @@ class ClosedLoop:
                     progress(rec, time.perf_counter() - wall0)
         except SimulationDiverged as exc:
             rec.error = f"SimulationDiverged: {exc}"
+        except KeyboardInterrupt:
+            rec.error = "interrupted"
         finally:
             rec.wall_seconds = time.perf_counter() - wall0
             self.camera.close()

@@ -246,6 +246,20 @@ class World:
         """Target kinematics at ``t`` (default: now)."""
         return self.target_path.state(self.time if t is None else t)
 
+    def gimbal_axis_params(self) -> dict[str, tuple[float, float, float]]:
+        """Per joint: (effective inertia kg m^2, damping N m s/rad, servo gain N m s/rad), from the model.
+
+        The inertia is the joint-space mass-matrix diagonal at the current
+        pose, so it includes the links below the joint and the armature.
+        """
+        full = np.zeros((self.model.nv, self.model.nv))
+        mujoco.mj_fullM(self.model, self.data, full)
+        out = {}
+        for joint, dof, act in (("pan", self._pan_v, self.servo_ids[0]), ("tilt", self._tilt_v, self.servo_ids[1])):
+            out[joint] = (float(full[dof, dof]), float(self.model.dof_damping[dof]),
+                          float(self.model.actuator_gainprm[act, 0]))
+        return out
+
     def motor_thrusts(self) -> np.ndarray:
         """(4,) current (lagged) rotor thrusts, N."""
         return self.data.act[self.motor_act].copy()

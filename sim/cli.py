@@ -42,14 +42,36 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     if missing:
         from tracker.opencv_peers import OpenCVTracker
         OpenCVTracker(missing[0])  # raises with the package that provides it
+    observer = None
+    if args.rrd:
+        import sim  # noqa: F401
+        from sim.rerun_log import BenchLogger, RerunSinks
+
+        observer = BenchLogger(RerunSinks(rrd_path=Path(args.rrd)), args.trackers)
     metrics = run_benchmark(sequences, args.trackers, out, cn_table=cn, show_progress=not args.quiet,
-                            title=Path(data).resolve().name)
+                            title=Path(data).resolve().name, observer=observer)
     print(f"\nmean over {len(sequences)} sequences (written to {out}):")
     for name, m in metrics.items():
         mean = m["mean"]
         print(f"  {name:>14s}  precision {mean['precision']:.3f}  auc {mean['auc']:.3f}  fps {mean['fps']:.1f}  "
               f"features {'+'.join(m['features'])}")
     return 0
+
+
+def _cmd_view(args: argparse.Namespace) -> int:
+    import shutil
+    import subprocess
+
+    target = Path(args.run_dir)
+    rrd = target if target.suffix == ".rrd" else target / "run.rrd"
+    if not rrd.is_file():
+        raise CLIError(f"{rrd}: no rerun log (runs write run.rrd unless --no-rrd was given)")
+    exe = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
+    if not Path(exe).exists():
+        raise CLIError("the 'rerun' viewer is not installed (pip install 'rerun-sdk~=0.41.0')")
+    cmd = [exe, str(rrd)] + (["--web-viewer"] if args.web else [])
+    print(("serving " if args.web else "opening ") + str(rrd) + (" in the web viewer (Ctrl-C to stop)" if args.web else ""))
+    return subprocess.call(cmd)
 
 
 def _cmd_assets_fetch(args: argparse.Namespace) -> int:
@@ -112,6 +134,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
     # SIGTERM ends the run like Ctrl-C: what was recorded is still written
     signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
     loop = ClosedLoop(cfg, options)
+    if not args.no_rrd or args.spawn or args.connect or args.serve_web:
+        from sim.rerun_log import RerunLogger, RerunSinks
+
+        rrd = None if args.no_rrd else Path(args.rrd) if args.rrd else out / "run.rrd"
+        loop.observer = RerunLogger(loop, RerunSinks(rrd_path=rrd, spawn=args.spawn, connect_url=args.connect,
+                                                     serve_web=args.serve_web))
+        if args.serve_web:
+            print("web viewer: http://127.0.0.1:9090/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A9876%2Fproxy", flush=True)
     duration = args.duration if args.duration is not None else cfg.duration_s
     n_frames = int(round(duration * cfg.rates.camera_hz))
     with tqdm(total=n_frames, desc=f"{cfg.name} {args.tracker}", unit="fr", disable=args.quiet) as bar:
@@ -152,6 +182,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--out", default="bench_out", help="output folder (default ./bench_out)")
     bench.add_argument("--cn-table", help="Color Names .npy (default $UAVTRACK_CN_TABLE or the user cache)")
     bench.add_argument("--quiet", action="store_true", help="no progress bars")
+    bench.add_argument("--rrd", help="also log frames, boxes, response maps and PSRM to this rerun file")
     bench.set_defaults(func=_cmd_bench)
 
     run = sub.add_parser("run", help="fly a scene in closed loop with a tracker")
@@ -165,6 +196,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--onboard-speed", type=float, default=1.0,
                      help="with --realtime: how many times slower the onboard computer is than this one")
     run.add_argument("--no-rrd", action="store_true", help="do not write a rerun log")
+    run.add_argument("--rrd", help="rerun log path (default RUN_DIR/run.rrd)")
+    run.add_argument("--spawn", action="store_true", help="open a rerun viewer and stream to it")
+    run.add_argument("--connect", metavar="URL", help="stream to a running rerun viewer, e.g. rerun+http://127.0.0.1:9876/proxy")
+    run.add_argument("--serve-web", action="store_true", help="serve the rerun web viewer on localhost and print its URL")
     run.add_argument("--cn-table", help="Color Names .npy (default $UAVTRACK_CN_TABLE or the user cache)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(func=_cmd_run)
@@ -178,6 +213,11 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--out", default="render_out", help="output folder")
     render.add_argument("--quiet", action="store_true", help="no progress bar")
     render.set_defaults(func=_cmd_render)
+
+    view = sub.add_parser("view", help="open a finished run's rerun log in the viewer")
+    view.add_argument("run_dir", help="run folder (or a .rrd file)")
+    view.add_argument("--web", action="store_true", help="serve the web viewer instead of the native one (headless machines)")
+    view.set_defaults(func=_cmd_view)
 
     assets = sub.add_parser("assets", help="manage downloaded data assets")
     assets_sub = assets.add_subparsers(dest="assets_command", required=True)

@@ -84,22 +84,12 @@ class ClosedLoopRecord:
 
     def standoff_errors(self) -> np.ndarray:
         """Per-frame distance from the vehicle to its ideal chase position (true target state), m."""
-        ch = self.cfg.chase
-        pos = np.asarray(self.uav_pos)
-        tgt = np.asarray(self.target_pos)
-        vel = np.asarray(self.target_vel)
-        rel = pos[:, :2] - tgt[:, :2]
-        dist = np.linalg.norm(rel, axis=1)
-        height = pos[:, 2] - tgt[:, 2]
-        radius = ch.orbit_radius_m if ch.mode == "orbit" else ch.standoff_distance_m
-        err_h = dist - radius
-        if ch.mode == "standoff":
-            speed = np.linalg.norm(vel[:, :2], axis=1)
-            behind = -vel[:, :2] / np.maximum(speed, 1e-9)[:, None]
-            ideal = tgt[:, :2] + radius * behind
-            moving = speed > 0.8
-            err_h = np.where(moving, np.linalg.norm(pos[:, :2] - ideal, axis=1), np.abs(err_h))
-        return np.hypot(err_h, height - ch.standoff_height_m)
+        return standoff_errors(self.cfg, np.asarray(self.uav_pos), np.asarray(self.target_pos), np.asarray(self.target_vel))
+
+    def standoff_errors_at(self, k: int) -> float:
+        """:meth:`standoff_errors` of frame ``k`` alone."""
+        return float(standoff_errors(self.cfg, np.asarray([self.uav_pos[k]]), np.asarray([self.target_pos[k]]),
+                                     np.asarray([self.target_vel[k]]))[0])
 
     def write_frames_csv(self, path: Path) -> None:
         """Per-frame log (atomic)."""
@@ -116,6 +106,26 @@ class ClosedLoopRecord:
                              *self.uav_pos[i], *self.target_pos[i], *self.target_est[i], *self.gimbal[i],
                              *self.gimbal_errors[i], 1e3 * self.render_s[i], 1e3 * self.track_s[i]])
         os.replace(tmp, path)
+
+
+def standoff_errors(cfg: SceneConfig, pos: np.ndarray, tgt: np.ndarray, vel: np.ndarray) -> np.ndarray:
+    """Distance from the vehicle to its ideal chase position per row, m.
+
+    Standoff: the point ``standoff_distance_m`` behind the moving target
+    (radial distance error when it stands still); orbit: the radius error.
+    Both add the height error quadratically.
+    """
+    ch = cfg.chase
+    dist = np.linalg.norm(pos[:, :2] - tgt[:, :2], axis=1)
+    height = pos[:, 2] - tgt[:, 2]
+    radius = ch.orbit_radius_m if ch.mode == "orbit" else ch.standoff_distance_m
+    err_h = np.abs(dist - radius)
+    if ch.mode == "standoff":
+        speed = np.linalg.norm(vel[:, :2], axis=1)
+        behind = -vel[:, :2] / np.maximum(speed, 1e-9)[:, None]
+        ideal = tgt[:, :2] + radius * behind
+        err_h = np.where(speed > 0.8, np.linalg.norm(pos[:, :2] - ideal, axis=1), err_h)
+    return np.hypot(err_h, height - ch.standoff_height_m)
 
 
 def _rms(x) -> float:

@@ -256,6 +256,8 @@ class ClosedLoop:
             rec.wall_seconds = time.perf_counter() - wall0
             self.camera.close()
             self.truth.close()
+            if self.observer is not None:
+                self.observer.close(rec.error)
         return rec
 
     def _yaw(self) -> float:

@@ -70,6 +70,7 @@ class CPCFTracker:
         self._cn_table = resolve_cn_table(cn_table) if params.use_color_names else None
         self._guard = FrameGuard()
         self.features: list[str] = []
+        self.diagnostics = False  # also compute the consistency map (for logging; costs ~0.3 ms)
 
     # ------------------------------------------------------------------ set-up
     def initialize(self, frame: np.ndarray, box) -> TrackResult:
@@ -154,11 +155,19 @@ class CPCFTracker:
         self.scale = self._scale_filter.detect(image, self.pos, self.scale)
         self._train(image, solver_input, h_k)
         self._scale_filter.update_model(image, self.pos, self.scale)
+        consistency = self._consistency(consistency_map) if self.diagnostics else None
         return TrackResult(box=self._box(), score=float(score), response=np.fft.fftshift(response).astype(np.float32),
-                           shifted_response=consistency_map.astype(np.float32), h_k=h_k,
+                           shifted_response=consistency_map.astype(np.float32), consistency_map=consistency, h_k=h_k,
                            scale=float(self.scale / self._scale0))
 
     # ----------------------------------------------------------------- helpers
+    def _consistency(self, shifted_map: np.ndarray) -> np.ndarray:
+        """C = R' (new filter on the model) correlated with M, fftshifted, float32."""
+        shape = self._feat.shape[1:]
+        r_new = np.einsum("dhw,dhw->hw", np.conj(self._filter), self._model_xf)
+        c = sfft.irfft2(np.conj(r_new) * sfft.rfft2(np.fft.ifftshift(shifted_map)), s=shape)
+        return np.fft.fftshift(c).astype(np.float32)
+
     def _to_working(self, frame: np.ndarray) -> np.ndarray:
         if frame.ndim == 2:
             return frame[:, :, None]

@@ -25,6 +25,9 @@ class TrackResult:
         trackers without one.
     shifted_response : ndarray, shape (Hc, Wc), float32, or None
         CPCF's shifted map M (R_k[Δτ]) used by the consistency term.
+    consistency_map : ndarray, shape (Hc, Wc), float32, or None
+        CPCF's consistency map C_k = R'_k (new filter on the model) correlated
+        with M, fftshifted; only when the tracker's ``diagnostics`` is on.
     h_k : float or None
         CPCF's dynamic label factor used for this frame's training.
     scale : float
@@ -35,5 +38,6 @@ class TrackResult:
     score: float = float("nan")
     response: np.ndarray | None = None
     shifted_response: np.ndarray | None = None
+    consistency_map: np.ndarray | None = None
     h_k: float | None = None
     scale: float = 1.0

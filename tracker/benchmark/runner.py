@@ -93,13 +93,18 @@ def _mean(values) -> float:
 
 
 def run_benchmark(sequences: list[Sequence], tracker_names: list[str], out_dir: str | Path,
-                  cn_table="auto", show_progress: bool = True, log=print, title: str = "UAV123") -> dict:
+                  cn_table="auto", show_progress: bool = True, log=print, title: str = "UAV123",
+                  observer=None) -> dict:
     """Evaluate trackers on sequences and write results under ``out_dir``.
 
     Writes ``<tracker>/<seq>.txt`` (boxes), ``<tracker>/<seq>_scores.txt``,
     ``metrics.json``, ``timing.json`` and the precision/success plots.
     Results are written as each sequence finishes, so an interrupted run
     keeps what it produced.
+
+    ``observer`` (optional) gets ``start_sequence(seq, frames, start)``,
+    ``on_frame(tracker, index, result)`` and ``close()``: the rerun adapter
+    uses it to log the benchmark.
 
     Returns
     -------
@@ -134,10 +139,17 @@ def run_benchmark(sequences: list[Sequence], tracker_names: list[str], out_dir: 
         decode_s = time.perf_counter() - t0
         timing["decode"][seq.name] = {"seconds": decode_s, "ms_per_frame": 1e3 * decode_s / len(frames)}
         start = first_valid_box(seq.ground_truth)
+        if observer is not None:
+            observer.start_sequence(seq, frames, start)
         for name, tracker in trackers.items():
             bar = tqdm(total=len(frames) - start, desc=f"{name:>14s} {seq.name}", unit="fr",
                        disable=not show_progress, leave=True)
-            run = run_tracker(tracker, frames[start:], seq.ground_truth[start], progress=bar.update)
+            on_frame = None
+            if observer is not None:
+                on_frame = (lambda n: lambda i, r: observer.on_frame(n, start + i, r))(name)
+                if hasattr(tracker, "diagnostics"):
+                    tracker.diagnostics = True
+            run = run_tracker(tracker, frames[start:], seq.ground_truth[start], progress=bar.update, on_frame=on_frame)
             bar.close()
             boxes = np.full((len(frames), 4), np.nan)
             boxes[start:] = run.boxes
@@ -157,4 +169,6 @@ def run_benchmark(sequences: list[Sequence], tracker_names: list[str], out_dir: 
         log(f"{'decode':>14s} {seq.name:>14s}  {timing['decode'][seq.name]['ms_per_frame']:.1f} ms/frame (not timed as tracking)")
         write_summaries()
     write_summaries()
+    if observer is not None:
+        observer.close()
     return metrics

@@ -1,0 +1,350 @@
+"""The rerun adapter: the only module that calls ``rr.log``.
+
+Entity tree (right-handed, Z up)::
+
+    world                         static scene: ground, roads, buildings, trees, parked cars
+    world/uav                     Transform3D per frame
+    world/uav/gimbal/camera       Pinhole (K, resolution) + a small copy of the image
+    world/target                  Transform3D + Boxes3D
+    world/trails/{uav,target}     LineStrips3D
+    camera/image                  JPEG frame; /track and /truth Boxes2D
+    tracker/{response,shifted,consistency}   colour-mapped maps at feature resolution
+    plots/{tracking,gimbal,chase,runtime}/...  Scalars
+    events                        TextLog
+
+Timelines: ``sim_time`` (duration) and ``frame`` (sequence).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from datetime import timedelta
+from pathlib import Path
+
+import cv2
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+TRACK_COLOR = (255, 170, 0)
+TRUTH_COLOR = (40, 220, 90)
+JPEG_QUALITY = 70  # camera frames; 60 s at 640x480 @ 30 Hz stays under 60 MB
+MAP_JPEG_QUALITY = 80
+FRUSTUM_IMAGE_WIDTH = 128  # the copy shown in the 3-D view, px
+FRUSTUM_EVERY = 3  # frames between updates of that copy
+TRAIL_EVERY = 15  # frames between trail updates
+BATCH_SECONDS = 1.0  # wall time between flushes to the sinks: fewer, larger chunks (less file overhead)
+
+
+@dataclass(frozen=True, kw_only=True)
+class RerunSinks:
+    """Where the recording goes; any combination."""
+
+    rrd_path: Path | None = None  # write a .rrd file
+    spawn: bool = False  # start a native viewer and stream to it
+    connect_url: str | None = None  # stream to a running viewer (rerun+http://host:port/proxy)
+    serve_web: bool = False  # serve the web viewer on localhost
+
+
+def default_blueprint(tracker_maps: bool = True) -> rrb.Blueprint:
+    """Camera view with both boxes and the tracker maps on the left; 3-D scene, plots and events on the right."""
+    maps = rrb.Horizontal(
+        rrb.Spatial2DView(origin="tracker/response", name="response R_k"),
+        rrb.Spatial2DView(origin="tracker/shifted", name="shifted map M"),
+        rrb.Spatial2DView(origin="tracker/consistency", name="consistency map"),
+    )
+    left = rrb.Vertical(rrb.Spatial2DView(origin="camera", name="camera: tracker (orange) vs truth (green)"),
+                        maps, row_shares=[3, 1]) if tracker_maps else rrb.Spatial2DView(origin="camera", name="camera")
+    plots = rrb.Tabs(
+        rrb.Grid(rrb.TimeSeriesView(origin="plots/tracking/center_error_px", name="centre error (px)"),
+                 rrb.TimeSeriesView(origin="plots/tracking/iou", name="IoU"),
+                 rrb.TimeSeriesView(origin="plots/tracking/psrm", name="PSRM"),
+                 rrb.TimeSeriesView(origin="plots/tracking/h_k", name="h_k"), name="tracking"),
+        rrb.Vertical(rrb.TimeSeriesView(origin="plots/gimbal/error_deg", name="gimbal error (deg)"),
+                     rrb.TimeSeriesView(origin="plots/gimbal/rate_dps", name="gimbal rate (deg/s)"), name="gimbal"),
+        rrb.Vertical(rrb.TimeSeriesView(origin="plots/chase/standoff_error_m", name="standoff error (m)"),
+                     rrb.TimeSeriesView(origin="plots/chase/target_speed_mps", name="target speed (m/s)"), name="chase"),
+        rrb.TimeSeriesView(origin="plots/runtime", name="runtime (ms)"),
+    )
+    right = rrb.Vertical(rrb.Spatial3DView(origin="world", name="world"), plots,
+                         rrb.TextLogView(origin="events", name="events"), row_shares=[3, 2, 1])
+    return rrb.Blueprint(rrb.Horizontal(left, right, column_shares=[3, 2]), collapse_panels=True)
+
+
+_TURBO_RGB = cv2.cvtColor(cv2.applyColorMap(np.arange(256, dtype=np.uint8)[:, None], cv2.COLORMAP_TURBO),
+                          cv2.COLOR_BGR2RGB)[:, 0, :]
+
+
+def colormap(values: np.ndarray) -> np.ndarray:
+    """Min-max normalised map -> (H, W, 3) uint8 RGB (turbo)."""
+    v = np.asarray(values, np.float32)
+    lo, hi = float(np.min(v)), float(np.max(v))
+    scaled = np.zeros(v.shape, np.uint8) if hi <= lo else ((v - lo) * (255.0 / (hi - lo))).astype(np.uint8)
+    return _TURBO_RGB[scaled]
+
+
+def jpeg(rgb: np.ndarray, quality: int) -> rr.EncodedImage:
+    """JPEG-encode an RGB image with OpenCV (several times faster than ``rr.Image.compress``)."""
+    ok, buf = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, quality])
+    return rr.EncodedImage(contents=buf.tobytes(), media_type="image/jpeg")
+
+
+def jpeg_bgr(bgr: np.ndarray, quality: int) -> rr.EncodedImage:
+    """JPEG-encode a BGR image."""
+    ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, quality])
+    return rr.EncodedImage(contents=buf.tobytes(), media_type="image/jpeg")
+
+
+def _quat_xyzw(rot: np.ndarray) -> list[float]:
+    import mujoco
+
+    q = np.empty(4)
+    mujoco.mju_mat2Quat(q, np.ascontiguousarray(rot, float).reshape(-1))
+    return [q[1], q[2], q[3], q[0]]
+
+
+def open_stream(app: str, sinks: RerunSinks, blueprint: rrb.Blueprint, recording_id: str | None = None) -> rr.RecordingStream:
+    """A recording stream with the requested sinks and the default blueprint stored."""
+    batcher = rr.ChunkBatcherConfig(flush_tick=timedelta(seconds=BATCH_SECONDS), flush_num_bytes=8 * 1024 * 1024)
+    rec = rr.RecordingStream(app, recording_id=recording_id, send_properties=False, batcher_config=batcher)
+    # no wall-clock timeline: the log of a deterministic run is itself deterministic
+    rec.set_log_time_enabled(False)
+    targets = []
+    if sinks.rrd_path is not None:
+        Path(sinks.rrd_path).parent.mkdir(parents=True, exist_ok=True)
+        targets.append(rr.FileSink(str(sinks.rrd_path)))
+    if sinks.spawn:
+        rec.spawn(connect=False)
+        targets.append(rr.GrpcSink())
+    if sinks.connect_url:
+        targets.append(rr.GrpcSink(sinks.connect_url))
+    if sinks.serve_web:
+        targets.append(rr.GrpcServerSink())
+    if targets:
+        rec.set_sinks(*targets, default_blueprint=blueprint)
+    if sinks.serve_web:
+        rr.serve_web_viewer(open_browser=False, connect_to="rerun+http://127.0.0.1:9876/proxy")
+    rec.send_blueprint(blueprint, make_active=True, make_default=True)
+    return rec
+
+
+class RerunLogger:
+    """Observer of :class:`sim.runner.ClosedLoop` that logs every frame to rerun.
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+        The run to observe (its world, intrinsics and tracker).
+    sinks : RerunSinks
+    """
+
+    def __init__(self, loop, sinks: RerunSinks) -> None:
+        self.loop = loop
+        self.K = loop.K
+        cfg = loop.cfg
+        self.rec = open_stream("uavtrack", sinks, default_blueprint(),
+                               recording_id=f"{cfg.name}-{loop.options.tracker}-{cfg.seed}")
+        self._trail_uav: list[list[float]] = []
+        self._trail_target: list[list[float]] = []
+        self._frame = 0
+        if hasattr(loop.tracker, "diagnostics"):
+            loop.tracker.diagnostics = True
+        self._log_static()
+
+    # ----------------------------------------------------------------- static
+    def _log_static(self) -> None:
+        rec, w, K = self.rec, self.loop.world, self.K
+        rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        town = w.town
+        half = town.half_extent
+        rec.log("world/static/ground", rr.Boxes3D(centers=[[0, 0, -0.05]], half_sizes=[[half, half, 0.05]],
+                                                   colors=[(84, 120, 60)], fill_mode="solid"), static=True)
+        span = (town.road_lines[-1] - town.road_lines[0]) / 2 + town.road_width / 2
+        roads_c, roads_h = [], []
+        for c in town.road_lines:
+            roads_c += [[0, c, 0.01], [c, 0, 0.01]]
+            roads_h += [[span, town.road_width / 2, 0.01], [town.road_width / 2, span, 0.01]]
+        rec.log("world/static/roads", rr.Boxes3D(centers=roads_c, half_sizes=roads_h, colors=[(70, 70, 74)],
+                                                  fill_mode="solid"), static=True)
+        if town.buildings:
+            rec.log("world/static/buildings", rr.Boxes3D(
+                centers=[[b.center[0], b.center[1], b.size[2] / 2] for b in town.buildings],
+                half_sizes=[[b.size[0] / 2, b.size[1] / 2, b.size[2] / 2] for b in town.buildings],
+                colors=[(190, 180, 165)], fill_mode="solid"), static=True)
+        if town.trees:
+            rec.log("world/static/trees", rr.Ellipsoids3D(
+                centers=[[t.center[0], t.center[1], t.trunk_height + 0.7 * t.canopy_radius] for t in town.trees],
+                half_sizes=[[t.canopy_radius, t.canopy_radius, 0.85 * t.canopy_radius] for t in town.trees],
+                colors=[(50, 110, 45)], fill_mode="solid"), static=True)
+        if town.parked_cars:
+            rec.log("world/static/parked_cars", rr.Boxes3D(
+                centers=[[p.center[0], p.center[1], 0.75] for p in town.parked_cars],
+                half_sizes=[[2.2, 0.9, 0.75] for _ in town.parked_cars],
+                rotation_axis_angles=[rr.RotationAxisAngle(axis=[0, 0, 1], radians=p.yaw) for p in town.parked_cars],
+                colors=[tuple(int(255 * c) for c in p.color) for p in town.parked_cars], fill_mode="solid"), static=True)
+        rec.log("world/uav/gimbal/camera", rr.Pinhole(focal_length=[K.fx, K.fy], principal_point=[K.cx, K.cy],
+                                                      width=K.width, height=K.height, camera_xyz=rr.ViewCoordinates.RUB,
+                                                      image_plane_distance=1.5), static=True)
+        rec.log("world/uav/body", rr.Boxes3D(half_sizes=[[0.3, 0.3, 0.06]], colors=[(230, 120, 30)]), static=True)
+        pts = self.loop.truth.points_body
+        lo, hi = pts.min(axis=0), pts.max(axis=0)
+        color = tuple(int(255 * c) for c in self.loop.cfg.target.color)
+        rec.log("world/target/box", rr.Boxes3D(centers=[(lo + hi) / 2], half_sizes=[(hi - lo) / 2], colors=[color]),
+                static=True)
+        for path, names, cols in (
+                ("plots/tracking/center_error_px", ["centre error (px)"], [TRACK_COLOR]),
+                ("plots/tracking/iou", ["IoU"], [TRACK_COLOR]),
+                ("plots/tracking/psrm", ["PSRM"], [(120, 160, 255)]),
+                ("plots/tracking/h_k", ["h_k"], [(200, 120, 255)]),
+                ("plots/gimbal/error_deg", ["pan error", "tilt error"], [(255, 120, 80), (80, 160, 255)]),
+                ("plots/gimbal/rate_dps", ["pan rate", "tilt rate"], [(255, 120, 80), (80, 160, 255)]),
+                ("plots/chase/standoff_error_m", ["standoff error (m)"], [(230, 120, 30)]),
+                ("plots/chase/target_speed_mps", ["true speed", "estimated speed"], [(40, 220, 90), (255, 170, 0)]),
+                ("plots/runtime/frame_ms", ["render", "track", "control"], [(120, 160, 255), (255, 170, 0), (200, 200, 200)])):
+            rec.log(path, rr.SeriesLines(names=names, colors=cols), static=True)
+
+    # -------------------------------------------------------------- per frame
+    def on_event(self, event: dict) -> None:
+        level = "WARN" if event["kind"] == "lost" else "INFO"
+        self.rec.log("events", rr.TextLog(f"t={event['t']:.2f} s: track {event['kind']} (score {event['score']:.1f})",
+                                          level=level))
+
+    def on_frame(self, record, bgr: np.ndarray, result) -> None:
+        """Log frame ``len(record) - 1`` (called by the runner after each frame)."""
+        rec, K = self.rec, self.K
+        k = len(record) - 1
+        t = record.t[k]
+        rec.set_time("frame", sequence=k)
+        rec.set_time("sim_time", duration=t)
+        w = self.loop.world
+        uav_pos, uav_rot = np.asarray(record.uav_pos[k]), w.uav_rotation()
+        rec.log("world/uav", rr.Transform3D(translation=uav_pos, quaternion=_quat_xyzw(uav_rot)))
+        cam_pos, cam_rot = w.camera_pose()
+        rel_rot = uav_rot.T @ cam_rot
+        rel_pos = uav_rot.T @ (cam_pos - uav_pos)
+        rec.log("world/uav/gimbal/camera", rr.Transform3D(translation=rel_pos, quaternion=_quat_xyzw(rel_rot)))
+        st = w.target_state(t)
+        rec.log("world/target", rr.Transform3D(translation=st.position,
+                                               quaternion=[0, 0, math.sin(st.yaw / 2), math.cos(st.yaw / 2)]))
+        rec.log("camera/image", jpeg_bgr(bgr, JPEG_QUALITY))
+        if k % FRUSTUM_EVERY == 0:
+            small = cv2.resize(bgr, (FRUSTUM_IMAGE_WIDTH, FRUSTUM_IMAGE_WIDTH * K.height // K.width),
+                               interpolation=cv2.INTER_AREA)
+            rec.log("world/uav/gimbal/camera/image", jpeg_bgr(small, 50))
+        truth = np.asarray(record.truth_box[k])
+        if np.all(np.isfinite(truth)):
+            rec.log("camera/image/truth", rr.Boxes2D(mins=[[truth[0] - 1, truth[1] - 1]], sizes=[[truth[2], truth[3]]],
+                                                     colors=[TRUTH_COLOR], labels=["truth"]))
+        else:
+            rec.log("camera/image/truth", rr.Clear(recursive=False))
+        track = np.asarray(record.track_box[k])
+        lost = record.lost[k]
+        if result is not None and not lost and np.all(np.isfinite(track)):
+            rec.log("camera/image/track", rr.Boxes2D(mins=[[track[0] - 1, track[1] - 1]], sizes=[[track[2], track[3]]],
+                                                     colors=[TRACK_COLOR], labels=[self.loop.options.tracker]))
+        elif lost or result is not None:
+            rec.log("camera/image/track", rr.Clear(recursive=False))
+        if result is not None:
+            for path, m in (("tracker/response", result.response), ("tracker/shifted", result.shifted_response),
+                            ("tracker/consistency", result.consistency_map)):
+                if m is not None:
+                    rec.log(path, jpeg(colormap(m), MAP_JPEG_QUALITY))
+            if math.isfinite(result.score):
+                rec.log("plots/tracking/psrm", rr.Scalars(float(result.score)))
+            if result.h_k is not None:
+                rec.log("plots/tracking/h_k", rr.Scalars(float(result.h_k)))
+        if np.all(np.isfinite(truth)) and np.all(np.isfinite(track)):
+            from tracker.benchmark.metrics import center_errors, overlaps
+
+            rec.log("plots/tracking/center_error_px", rr.Scalars(float(center_errors(track[None], truth[None])[0])))
+            rec.log("plots/tracking/iou", rr.Scalars(float(overlaps(track[None], truth[None])[0])))
+        e_h, e_v = record.gimbal_errors[k]
+        rec.log("plots/gimbal/error_deg", rr.Scalars([math.degrees(e_h), math.degrees(e_v)]))
+        if record.gimbal_rates:
+            rec.log("plots/gimbal/rate_dps", rr.Scalars(np.degrees(record.gimbal_rates[-1])))
+        rec.log("plots/chase/standoff_error_m", rr.Scalars(float(record.standoff_errors_at(k))))
+        est = record.target_vel_est[k]
+        est_speed = float(np.linalg.norm(est[:2])) if np.all(np.isfinite(est)) else math.nan
+        rec.log("plots/chase/target_speed_mps", rr.Scalars([float(np.linalg.norm(record.target_vel[k][:2])), est_speed]))
+        rec.log("plots/runtime/frame_ms", rr.Scalars([1e3 * record.render_s[k], 1e3 * record.track_s[k],
+                                                      1e3 * record.control_s[k]]))
+        if k % TRAIL_EVERY == 0:
+            self._trail_uav.append(list(uav_pos))
+            self._trail_target.append(list(st.position))
+            if len(self._trail_uav) > 1:
+                rec.log("world/trails/uav", rr.LineStrips3D([self._trail_uav], colors=[(230, 120, 30)], radii=[0.08]))
+                rec.log("world/trails/target", rr.LineStrips3D([self._trail_target], colors=[(220, 40, 40)], radii=[0.08]))
+
+    def close(self, error: str | None = None) -> None:
+        """Log a divergence/interrupt event if any, and flush every sink."""
+        if error:
+            self.rec.log("events", rr.TextLog(error, level="ERROR"))
+        self.rec.flush()
+        self.rec.disconnect()
+
+
+class BenchLogger:
+    """Logs an offline benchmark: frames, truth and every tracker's box, maps and PSRM.
+
+    Sequences follow each other on the ``frame`` timeline; ``sequence``
+    events mark where each starts.
+    """
+
+    def __init__(self, sinks: RerunSinks, tracker_names: list[str]) -> None:
+        maps = [rrb.Spatial2DView(origin=f"tracker/{n}", name=f"{n} maps") for n in tracker_names]
+        bp = rrb.Blueprint(rrb.Horizontal(
+            rrb.Vertical(rrb.Spatial2DView(origin="camera", name="frame: truth (green) and trackers"),
+                         rrb.Horizontal(*maps) if maps else rrb.TextLogView(origin="events"), row_shares=[3, 1]),
+            rrb.Vertical(rrb.TimeSeriesView(origin="plots", name="PSRM and centre error"),
+                         rrb.TextLogView(origin="events", name="sequences")), column_shares=[3, 2]), collapse_panels=True)
+        self.rec = open_stream("uavtrack-bench", sinks, bp)
+        self._offset = 0
+        self._frames: list[np.ndarray] = []
+        self._gt = None
+        self._logged_frames: set[int] = set()
+        palette = [(255, 170, 0), (80, 160, 255), (230, 80, 200), (255, 255, 80), (120, 255, 255)]
+        self._colors = {n: palette[i % len(palette)] for i, n in enumerate(tracker_names)}
+
+    def start_sequence(self, seq, frames, start) -> None:
+        self._offset += len(self._frames)
+        self._frames = frames
+        self._gt = seq.ground_truth
+        self._logged_frames = set()
+        self.rec.set_time("frame", sequence=self._offset + start)
+        self.rec.log("events", rr.TextLog(f"sequence {seq.name}: {len(frames)} frames from frame {self._offset}"))
+
+    def on_frame(self, tracker: str, index: int, result) -> None:
+        rec = self.rec
+        rec.set_time("frame", sequence=self._offset + index)
+        if index not in self._logged_frames:
+            self._logged_frames.add(index)
+            frame = self._frames[index]
+            bgr = frame if frame.ndim == 3 else cv2.cvtColor(frame, cv2.COLOR_GRAY2BGR)
+            rec.log("camera/image", jpeg_bgr(bgr, JPEG_QUALITY))
+            gt = self._gt[index]
+            if np.all(np.isfinite(gt)):
+                rec.log("camera/image/truth", rr.Boxes2D(mins=[[gt[0] - 1, gt[1] - 1]], sizes=[[gt[2], gt[3]]],
+                                                         colors=[TRUTH_COLOR], labels=["truth"]))
+            else:
+                rec.log("camera/image/truth", rr.Clear(recursive=False))
+        x, y, w, h = result.box
+        if all(math.isfinite(v) for v in (x, y, w, h)):
+            rec.log(f"camera/image/{tracker}", rr.Boxes2D(mins=[[x - 1, y - 1]], sizes=[[w, h]],
+                                                          colors=[self._colors[tracker]], labels=[tracker]))
+            gt = self._gt[index]
+            if np.all(np.isfinite(gt)):
+                from tracker.benchmark.metrics import center_errors
+
+                err = float(center_errors(np.asarray([result.box]), gt[None])[0])
+                rec.log(f"plots/center_error_px/{tracker}", rr.Scalars(err))
+        for name, m in (("response", result.response), ("shifted", result.shifted_response),
+                        ("consistency", result.consistency_map)):
+            if m is not None:
+                rec.log(f"tracker/{tracker}/{name}", jpeg(colormap(m), MAP_JPEG_QUALITY))
+        if math.isfinite(result.score):
+            rec.log(f"plots/psrm/{tracker}", rr.Scalars(float(result.score)))
+
+    def close(self) -> None:
+        self.rec.flush()
+        self.rec.disconnect()

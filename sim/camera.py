@@ -84,13 +84,36 @@ def check_gl(model: mujoco.MjModel, width: int, height: int) -> None:
                           f"{model.vis.global_.offwidth}x{model.vis.global_.offheight}; raise <visual><global offwidth/offheight>")
     backend = os.environ.get("MUJOCO_GL", "")
     try:
-        probe = mujoco.Renderer(model, 16, 16)
-        probe.close()
+        _probe(model)
     except Exception as exc:  # the GL stacks raise many unrelated types
+        if backend == "egl" and _fall_back_to_osmesa(model):
+            return
         raise RenderError(
             f"cannot create an off-screen GL context with MUJOCO_GL={backend!r} ({type(exc).__name__}: {exc}). "
             "Fix: install Mesa EGL (apt-get install libegl1 libgl1-mesa-dri) and use MUJOCO_GL=egl, "
             "or install OSMesa (apt-get install libosmesa6) and set MUJOCO_GL=osmesa") from None
+
+
+def _probe(model: mujoco.MjModel) -> None:
+    mujoco.Renderer(model, 16, 16).close()
+
+
+def _fall_back_to_osmesa(model: mujoco.MjModel) -> bool:
+    """Switch MuJoCo to OSMesa when EGL was only our default, not the user's choice; True if it renders."""
+    import sim
+
+    if sim.GL_CHOSEN_BY_USER:
+        return False
+    try:
+        from mujoco.osmesa import GLContext
+        from mujoco.rendering.classic import gl_context
+
+        gl_context.GLContext = GLContext
+        os.environ["MUJOCO_GL"] = "osmesa"
+        _probe(model)
+        return True
+    except Exception:  # noqa: BLE001 - any failure means no fallback
+        return False
 
 
 class CameraRenderer:

@@ -129,6 +129,87 @@ def open_stream(app: str, sinks: RerunSinks, blueprint: rrb.Blueprint, recording
     return rec
 
 
+GROUND_TEXTURE_PX = 512  # side of the ground texture copy in the 3-D view
+
+
+def _geom_colors(model, geoms: np.ndarray) -> list[tuple[int, int, int]]:
+    """Display colour per geom: its material's texture mean times the material colour, else the geom rgba."""
+    out = []
+    for g in geoms:
+        mat = int(model.geom_matid[g])
+        if mat < 0:
+            out.append(tuple(int(255 * c) for c in model.geom_rgba[g, :3]))
+            continue
+        rgb = np.asarray(model.mat_rgba[mat, :3], float)
+        tex = int(model.mat_texid[mat, 1]) if model.mat_texid.ndim == 2 else int(model.mat_texid[mat])
+        if tex >= 0:
+            n, adr = model.tex_nchannel[tex], model.tex_adr[tex]
+            size = model.tex_width[tex] * model.tex_height[tex] * n
+            rgb = rgb * model.tex_data[adr:adr + size].reshape(-1, n)[:, :3].mean(axis=0) / 255.0
+        out.append(tuple(int(255 * c) for c in np.clip(rgb, 0, 1)))
+    return out
+
+
+def _ground_texture(model) -> np.ndarray | None:
+    import mujoco
+
+    tex = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_TEXTURE, "ground")
+    if tex < 0:
+        return None
+    h, w, n = model.tex_height[tex], model.tex_width[tex], model.tex_nchannel[tex]
+    img = model.tex_data[model.tex_adr[tex]:model.tex_adr[tex] + h * w * n].reshape(h, w, n)[:, :, :3]
+    return cv2.resize(img, (GROUND_TEXTURE_PX, GROUND_TEXTURE_PX), interpolation=cv2.INTER_AREA)
+
+
+def log_static_geometry(rec: rr.RecordingStream, model, data, skip_root: int) -> None:
+    """Log every geom that never moves, read from the compiled MjModel, under ``world/static``.
+
+    Planes become a textured quad (the ground with its roads), boxes,
+    ellipsoids and cylinders become rerun primitives at their world poses.
+    Mocap bodies and the subtree of ``skip_root`` (the vehicle) are left out.
+    """
+    import mujoco
+
+    body = model.geom_bodyid
+    static = (model.body_mocapid[body] < 0) & (model.body_rootid[body] != skip_root)
+    groups = {}
+    for kind in (mujoco.mjtGeom.mjGEOM_PLANE, mujoco.mjtGeom.mjGEOM_BOX, mujoco.mjtGeom.mjGEOM_ELLIPSOID,
+                 mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_SPHERE, mujoco.mjtGeom.mjGEOM_CAPSULE):
+        groups[kind] = np.flatnonzero(static & (model.geom_type == kind))
+    quats = []
+    for g in range(model.ngeom):
+        q = np.empty(4)
+        mujoco.mju_mat2Quat(q, data.geom_xmat[g])
+        quats.append([q[1], q[2], q[3], q[0]])
+    quats = np.asarray(quats)
+    for g in groups[mujoco.mjtGeom.mjGEOM_PLANE]:
+        half = model.geom_size[g, :2]
+        c = data.geom_xpos[g]
+        verts = np.array([[-half[0], half[1], 0], [half[0], half[1], 0], [half[0], -half[1], 0], [-half[0], -half[1], 0]]) + c
+        tex = _ground_texture(model)
+        rec.log(f"world/static/ground{g}", rr.Mesh3D(vertex_positions=verts, triangle_indices=[[0, 1, 2], [0, 2, 3]],
+                                                     vertex_normals=[[0, 0, 1]] * 4,
+                                                     vertex_texcoords=[[0, 0], [1, 0], [1, 1], [0, 1]],
+                                                     albedo_texture=tex), static=True)
+    box = groups[mujoco.mjtGeom.mjGEOM_BOX]
+    if box.size:
+        rec.log("world/static/boxes", rr.Boxes3D(centers=data.geom_xpos[box], half_sizes=model.geom_size[box],
+                                                  quaternions=quats[box], colors=_geom_colors(model, box),
+                                                  fill_mode="solid"), static=True)
+    ell = np.concatenate([groups[mujoco.mjtGeom.mjGEOM_ELLIPSOID], groups[mujoco.mjtGeom.mjGEOM_SPHERE]])
+    if ell.size:
+        sizes = np.where(model.geom_type[ell, None] == mujoco.mjtGeom.mjGEOM_SPHERE, model.geom_size[ell, :1],
+                         model.geom_size[ell])
+        rec.log("world/static/ellipsoids", rr.Ellipsoids3D(centers=data.geom_xpos[ell], half_sizes=sizes,
+                                                           quaternions=quats[ell], colors=_geom_colors(model, ell),
+                                                           fill_mode="solid"), static=True)
+    cyl = np.concatenate([groups[mujoco.mjtGeom.mjGEOM_CYLINDER], groups[mujoco.mjtGeom.mjGEOM_CAPSULE]])
+    if cyl.size:
+        rec.log("world/static/cylinders", rr.Cylinders3D(centers=data.geom_xpos[cyl], radii=model.geom_size[cyl, 0],
+                                                         lengths=2 * model.geom_size[cyl, 1], quaternions=quats[cyl],
+                                                         colors=_geom_colors(model, cyl), fill_mode="solid"), static=True)
+
+
 class RerunLogger:
     """Observer of :class:`sim.runner.ClosedLoop` that logs every frame to rerun.
 
@@ -156,33 +237,7 @@ class RerunLogger:
     def _log_static(self) -> None:
         rec, w, K = self.rec, self.loop.world, self.K
         rec.log("world", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
-        town = w.town
-        half = town.half_extent
-        rec.log("world/static/ground", rr.Boxes3D(centers=[[0, 0, -0.05]], half_sizes=[[half, half, 0.05]],
-                                                   colors=[(84, 120, 60)], fill_mode="solid"), static=True)
-        span = (town.road_lines[-1] - town.road_lines[0]) / 2 + town.road_width / 2
-        roads_c, roads_h = [], []
-        for c in town.road_lines:
-            roads_c += [[0, c, 0.01], [c, 0, 0.01]]
-            roads_h += [[span, town.road_width / 2, 0.01], [town.road_width / 2, span, 0.01]]
-        rec.log("world/static/roads", rr.Boxes3D(centers=roads_c, half_sizes=roads_h, colors=[(70, 70, 74)],
-                                                  fill_mode="solid"), static=True)
-        if town.buildings:
-            rec.log("world/static/buildings", rr.Boxes3D(
-                centers=[[b.center[0], b.center[1], b.size[2] / 2] for b in town.buildings],
-                half_sizes=[[b.size[0] / 2, b.size[1] / 2, b.size[2] / 2] for b in town.buildings],
-                colors=[(190, 180, 165)], fill_mode="solid"), static=True)
-        if town.trees:
-            rec.log("world/static/trees", rr.Ellipsoids3D(
-                centers=[[t.center[0], t.center[1], t.trunk_height + 0.7 * t.canopy_radius] for t in town.trees],
-                half_sizes=[[t.canopy_radius, t.canopy_radius, 0.85 * t.canopy_radius] for t in town.trees],
-                colors=[(50, 110, 45)], fill_mode="solid"), static=True)
-        if town.parked_cars:
-            rec.log("world/static/parked_cars", rr.Boxes3D(
-                centers=[[p.center[0], p.center[1], 0.75] for p in town.parked_cars],
-                half_sizes=[[2.2, 0.9, 0.75] for _ in town.parked_cars],
-                rotation_axis_angles=[rr.RotationAxisAngle(axis=[0, 0, 1], radians=p.yaw) for p in town.parked_cars],
-                colors=[tuple(int(255 * c) for c in p.color) for p in town.parked_cars], fill_mode="solid"), static=True)
+        log_static_geometry(rec, w.model, w.data, skip_root=w.uav_body)
         rec.log("world/uav/gimbal/camera", rr.Pinhole(focal_length=[K.fx, K.fy], principal_point=[K.cx, K.cy],
                                                       width=K.width, height=K.height, camera_xyz=rr.ViewCoordinates.RUB,
                                                       image_plane_distance=1.5), static=True)

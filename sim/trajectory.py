@@ -141,8 +141,13 @@ def offset_right(points: np.ndarray, offset: float) -> np.ndarray:
     return out
 
 
-def round_corners(points: np.ndarray, radius: float) -> np.ndarray:
-    """Insert points ``radius`` before and after each interior corner so a spline turns smoothly."""
+def round_corners(points: np.ndarray, radius: float, right_radius: float | None = None) -> np.ndarray:
+    """Insert points before and after each interior corner so a spline turns smoothly.
+
+    Left turns are rounded with ``radius``, right turns with
+    ``right_radius`` (default the same): in the right-hand lane a right turn
+    hugs the inner kerb, so it must be tighter to stay on the asphalt.
+    """
     pts = [points[0]]
     for i in range(1, len(points) - 1):
         a, b, c = points[i - 1], points[i], points[i + 1]
@@ -151,7 +156,10 @@ def round_corners(points: np.ndarray, radius: float) -> np.ndarray:
         if abs(float(da @ dc)) > 0.99:  # straight through
             pts.append(b)
             continue
-        r = min(radius, 0.45 * np.linalg.norm(a - b), 0.45 * np.linalg.norm(c - b))
+        v1, v2 = b - a, c - b
+        right_turn = v1[0] * v2[1] - v1[1] * v2[0] < 0
+        wanted = right_radius if (right_turn and right_radius is not None) else radius
+        r = min(wanted, 0.45 * np.linalg.norm(a - b), 0.45 * np.linalg.norm(c - b))
         pts.extend([b + da * r, b + dc * r])
     pts.append(points[-1])
     return np.asarray(pts)

@@ -54,7 +54,7 @@ def random_walk_trajectory(town: Town, rng: np.random.Generator, cruise: float, 
     """A seeded random walk on the road grid, driven in the right-hand lane."""
     nodes = town.random_walk(rng, min_length_m=cruise * duration_s + 40.0)
     lane = offset_right(nodes, lane_offset)
-    pts = round_corners(lane, radius=min(6.0, town.road_width))
+    pts = round_corners(lane, radius=min(6.0, town.road_width), right_radius=0.35 * town.road_width)
     curve = catmull_rom(np.column_stack([pts, np.full(len(pts), altitude)]), closed=False)
     return PathTrajectory(curve, False, s_from_curvature(curve, cruise, turn, _ACCEL_MPS2, duration_s))
 
@@ -77,7 +77,9 @@ class World:
     """
 
     def __init__(self, cfg: SceneConfig) -> None:
-        self.cfg = cfg
+        from scenes.loader import validate
+
+        self.cfg = validate(cfg, f"scene {cfg.name!r}")  # also configs built in code: rates must divide
         layout_rng, compose_rng, tex_rng, target_rng, traffic_rng = _streams(cfg.seed, 5)
         self.town = build_town(cfg.environment, layout_rng)
         self.composition: Composition = compose(cfg, self.town, compose_rng)

@@ -92,6 +92,7 @@ class ChaseParams:
     orbit_radius_m: float = 15.0  # m
     orbit_rate_dps: float = 10.0  # deg/s
     min_speed_for_heading_mps: float = 0.8  # below this the "behind" direction is held, m/s
+    height_profile: tuple[tuple[float, float], ...] = ()  # scripted (time s, height m) knots; empty = fixed height
 
 
 @dataclass(frozen=True)
@@ -108,13 +109,24 @@ class ChaseController:
         self.params = params
         self._behind = None  # unit vector from target towards where the vehicle should be
         self._orbit_angle = None
+        self._t = 0.0
 
     def reset(self) -> None:
         self._behind = None
         self._orbit_angle = None
+        self._t = 0.0
+
+    def height(self) -> float:
+        """Current height above the target, m (scripted sweep or the fixed standoff height)."""
+        prof = self.params.height_profile
+        if not prof:
+            return self.params.standoff_height_m
+        return float(np.interp(self._t, [k[0] for k in prof], [k[1] for k in prof]))
 
     def update(self, target_pos: np.ndarray, target_vel: np.ndarray, vehicle_pos: np.ndarray, dt: float) -> ChaseSetpoint:
         p = self.params
+        self._t += dt
+        height = self.height()
         rel = vehicle_pos[:2] - target_pos[:2]
         if p.mode == "orbit":
             if self._orbit_angle is None:
@@ -123,7 +135,7 @@ class ChaseController:
             a = self._orbit_angle
             offset = p.orbit_radius_m * np.array([math.cos(a), math.sin(a)])
             tangential = math.radians(p.orbit_rate_dps) * p.orbit_radius_m * np.array([-math.sin(a), math.cos(a)])
-            pos = np.array([*(target_pos[:2] + offset), target_pos[2] + p.standoff_height_m])
+            pos = np.array([*(target_pos[:2] + offset), target_pos[2] + height])
             vel = np.array([*(target_vel[:2] + tangential), target_vel[2]])
         else:
             speed = float(np.hypot(target_vel[0], target_vel[1]))
@@ -139,7 +151,7 @@ class ChaseController:
             elif self._behind is None:
                 n = np.linalg.norm(rel)
                 self._behind = rel / n if n > 1e-6 else np.array([-1.0, 0.0])
-            pos = np.array([*(target_pos[:2] + p.standoff_distance_m * self._behind), target_pos[2] + p.standoff_height_m])
+            pos = np.array([*(target_pos[:2] + p.standoff_distance_m * self._behind), target_pos[2] + height])
             vel = np.asarray(target_vel, float).copy()
         to_target = target_pos[:2] - vehicle_pos[:2]
         yaw = math.atan2(to_target[1], to_target[0])

@@ -105,6 +105,8 @@ class EnvironmentConfig:
     light_change_period_s: float = 0.0  # period of a slow brightness oscillation, s (0 = off)
     light_change_amplitude: float = 0.0  # relative brightness swing, 0-1
     ambient: float = 0.35  # ambient light level, 0-1
+    sun_intensity: float = 1.0  # scale of the sun's diffuse light (night scenes: low)
+    sky_brightness: float = 1.0  # scale of the sky colours
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -116,6 +118,29 @@ class ChaseConfig:
     standoff_height_m: float = 12.0  # height above the target, m
     orbit_radius_m: float = 15.0  # orbit radius, m
     orbit_rate_dps: float = 10.0  # orbit angular rate, deg/s
+    # scripted altitude sweep: (time s, height above target m) knots replacing standoff_height_m
+    height_profile: tuple[tuple[float, float], ...] = ()
+
+
+@dataclass(frozen=True, kw_only=True)
+class DisturbanceConfig:
+    """Physical and image disturbances (all off by default)."""
+
+    mount_compliant: bool = False  # gimbal on a roll/pitch spring mount instead of rigidly on the airframe
+    mount_stiffness_nm_per_rad: float = 6.0  # mount torsional stiffness, N m/rad
+    mount_damping_nms: float = 0.004  # mount torsional damping, N m s/rad
+    imbalance_gmm: float = 0.0  # rotor imbalance (mass x eccentricity) per rotor, g mm
+    harmonics: tuple[float, ...] = (1.0, 0.35)  # relative amplitude of 1x, 2x, ... the rotor frequency
+    hover_rotor_rpm: float = 5400.0  # rotor speed at hover thrust, rpm (speed ~ sqrt(thrust))
+    wind_mps: tuple[float, float, float] = (0.0, 0.0, 0.0)  # mean wind, world frame, m/s
+    gust_std_mps: float = 0.0  # Ornstein-Uhlenbeck gust standard deviation per axis, m/s
+    gust_tau_s: float = 2.0  # gust correlation time, s
+    motion_blur: Literal["off", "subframes", "kernel"] = "off"  # exposure averaging or its cheap approximation
+    blur_subframes: int = 4  # renders averaged over the exposure ("subframes")
+    exposure_ms: float = 8.0  # exposure time, ms
+    sensor_noise_std: float = 0.0  # additive Gaussian noise, 0-255 units
+    exposure_gain: float = 1.0  # brightness multiplier (exposure change)
+    jpeg_quality: int = 0  # JPEG-compress frames at this quality before tracking (0 = off)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -134,3 +159,4 @@ class SceneConfig:
     target: TargetConfig = field(default_factory=TargetConfig)
     environment: EnvironmentConfig = field(default_factory=EnvironmentConfig)
     chase: ChaseConfig = field(default_factory=ChaseConfig)
+    disturbances: DisturbanceConfig = field(default_factory=DisturbanceConfig)

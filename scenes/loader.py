@@ -128,9 +128,25 @@ _RANGES: tuple[tuple[str, Any, str], ...] = (
     ("environment.light_change_amplitude", lambda v: 0 <= v <= 1, "must be in [0, 1]"),
     ("environment.light_change_period_s", lambda v: v >= 0, "must be >= 0"),
     ("environment.ambient", lambda v: 0 <= v <= 1, "must be in [0, 1]"),
+    ("environment.sun_intensity", lambda v: 0 <= v <= 2, "must be in [0, 2]"),
+    ("environment.sky_brightness", lambda v: 0 <= v <= 1, "must be in [0, 1]"),
     ("chase.standoff_distance_m", lambda v: v >= 0, "must be >= 0"),
     ("chase.standoff_height_m", lambda v: v > 1, "must be > 1 m"),
     ("chase.orbit_radius_m", lambda v: v > 1, "must be > 1 m"),
+    ("chase.height_profile", lambda v: all(h > 1 for _, h in v) and all(b[0] > a[0] for a, b in zip(v, v[1:])),
+     "needs increasing times and heights > 1 m"),
+    ("disturbances.mount_stiffness_nm_per_rad", lambda v: v > 0, "must be positive"),
+    ("disturbances.mount_damping_nms", lambda v: v >= 0, "must be >= 0"),
+    ("disturbances.imbalance_gmm", lambda v: 0 <= v <= 200, "must be in [0, 200] g mm"),
+    ("disturbances.harmonics", lambda v: len(v) >= 1 and all(a >= 0 for a in v), "needs >= 1 amplitude >= 0"),
+    ("disturbances.hover_rotor_rpm", lambda v: 500 <= v <= 30000, "must be in [500, 30000] rpm"),
+    ("disturbances.gust_std_mps", lambda v: v >= 0, "must be >= 0"),
+    ("disturbances.gust_tau_s", lambda v: v > 0, "must be positive"),
+    ("disturbances.blur_subframes", lambda v: 1 <= v <= 32, "must be in [1, 32]"),
+    ("disturbances.exposure_ms", lambda v: 0 < v <= 100, "must be in (0, 100] ms"),
+    ("disturbances.sensor_noise_std", lambda v: 0 <= v <= 100, "must be in [0, 100]"),
+    ("disturbances.exposure_gain", lambda v: 0.05 <= v <= 10, "must be in [0.05, 10]"),
+    ("disturbances.jpeg_quality", lambda v: 0 <= v <= 100, "must be in [0, 100] (0 = off)"),
 )
 
 
@@ -154,6 +170,9 @@ def validate(cfg: SceneConfig, source: str) -> SceneConfig:
     if r.control_hz % r.camera_hz:
         raise SceneError(f"{source}: rates.camera_hz: {r.camera_hz} Hz does not divide control_hz {r.control_hz} Hz "
                          "(the control step must divide the frame interval)")
+    dist = cfg.disturbances
+    if dist.motion_blur == "subframes" and dist.exposure_ms / 1000.0 > 1.0 / r.camera_hz:
+        raise SceneError(f"{source}: disturbances.exposure_ms: {dist.exposure_ms} ms exceeds the frame interval")
     traj = cfg.target.trajectory
     if traj.kind == "waypoints":
         if len(traj.waypoints) < 2:

@@ -58,6 +58,42 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from sim.report import write_report
+    from sim.sweep import load_sweep, run_sweep
+
+    if args.workers < 1:
+        raise CLIError(f"--workers must be >= 1, got {args.workers}")
+    sweep = load_sweep(args.sweep)
+    out = Path(args.out) if args.out else Path("sweeps") / sweep.name
+    total = len(sweep.runs())
+    with tqdm(total=total, desc=f"sweep {sweep.name}", unit="run", disable=args.quiet) as bar:
+        def progress(done, failed, remaining):
+            bar.n = done + failed
+            bar.set_postfix(done=done, failed=failed, remaining=remaining)
+            bar.refresh()
+        records = run_sweep(sweep, out, workers=args.workers, ray_address=args.ray, progress=progress,
+                            retry_failed=args.retry_failed)
+    report = write_report(sweep, records, out)
+    failed = sum(1 for r in records if not r.get("ok"))
+    print(f"{len(records)} runs ({failed} failed) -> {out / 'results.csv'}; report: {report}")
+    return 0
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from scenes.loader import load_scene
+    from sim.export import export_sequence
+
+    if args.frames is not None and args.frames < 1:
+        raise CLIError(f"--frames must be >= 1, got {args.frames}")
+    cfg = load_scene(args.scene)
+    path = export_sequence(cfg, Path(args.out), frames=args.frames, tracker=args.tracker)
+    print(f"wrote a UAV123-layout sequence to {path}")
+    return 0
+
+
 def _cmd_view(args: argparse.Namespace) -> int:
     import shutil
     import subprocess
@@ -213,6 +249,22 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--out", default="render_out", help="output folder")
     render.add_argument("--quiet", action="store_true", help="no progress bar")
     render.set_defaults(func=_cmd_render)
+
+    sweep = sub.add_parser("sweep", help="run a parameter sweep and write results.csv and report.md")
+    sweep.add_argument("sweep", help="sweep .toml (or a name in scenes/sweeps/)")
+    sweep.add_argument("--workers", type=int, default=1, help="local worker processes (default 1)")
+    sweep.add_argument("--ray", metavar="ADDRESS", help="run as Ray tasks: 'local' starts a cluster here")
+    sweep.add_argument("--out", help="output folder (default sweeps/<name>)")
+    sweep.add_argument("--retry-failed", action="store_true", help="run again the runs that failed before")
+    sweep.add_argument("--quiet", action="store_true", help="no progress bar")
+    sweep.set_defaults(func=_cmd_sweep)
+
+    export = sub.add_parser("export", help="write a scene's run as a UAV123-layout sequence")
+    export.add_argument("scene")
+    export.add_argument("--out", required=True, help="dataset folder (data_seq/, anno/, sequences.json)")
+    export.add_argument("--frames", type=int, default=None, help="number of frames (default: the whole scene)")
+    export.add_argument("--tracker", default="oracle", help="what steers the camera while recording (default oracle)")
+    export.set_defaults(func=_cmd_export)
 
     view = sub.add_parser("view", help="open a finished run's rerun log in the viewer")
     view.add_argument("run_dir", help="run folder (or a .rrd file)")

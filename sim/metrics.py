@@ -50,6 +50,8 @@ class ClosedLoopRecord:
     track_s: list = field(default_factory=list)
     control_s: list = field(default_factory=list)
     events: list = field(default_factory=list)
+    jitter_rms_deg: float | None = None  # camera jitter above 15 Hz, deg RMS (vibration runs)
+    jitter_hz: float | None = None  # its dominant frequency, Hz
     physics_seconds: float = 0.0
     wall_seconds: float = 0.0
     error: str | None = None
@@ -89,7 +91,7 @@ class ClosedLoopRecord:
     def standoff_errors_at(self, k: int) -> float:
         """:meth:`standoff_errors` of frame ``k`` alone."""
         return float(standoff_errors(self.cfg, np.asarray([self.uav_pos[k]]), np.asarray([self.target_pos[k]]),
-                                     np.asarray([self.target_vel[k]]))[0])
+                                     np.asarray([self.target_vel[k]]), t=np.array([self.t[k]]))[0])
 
     def write_frames_csv(self, path: Path) -> None:
         """Per-frame log (atomic)."""
@@ -108,7 +110,8 @@ class ClosedLoopRecord:
         os.replace(tmp, path)
 
 
-def standoff_errors(cfg: SceneConfig, pos: np.ndarray, tgt: np.ndarray, vel: np.ndarray) -> np.ndarray:
+def standoff_errors(cfg: SceneConfig, pos: np.ndarray, tgt: np.ndarray, vel: np.ndarray,
+                    t: np.ndarray | None = None) -> np.ndarray:
     """Distance from the vehicle to its ideal chase position per row, m.
 
     Standoff: the point ``standoff_distance_m`` behind the moving target
@@ -125,7 +128,29 @@ def standoff_errors(cfg: SceneConfig, pos: np.ndarray, tgt: np.ndarray, vel: np.
         behind = -vel[:, :2] / np.maximum(speed, 1e-9)[:, None]
         ideal = tgt[:, :2] + radius * behind
         err_h = np.where(speed > 0.8, np.linalg.norm(pos[:, :2] - ideal, axis=1), err_h)
-    return np.hypot(err_h, height - ch.standoff_height_m)
+    want = ch.standoff_height_m
+    if ch.height_profile:
+        if t is None:  # rows are frames at the camera rate from t = 0
+            t = np.arange(len(pos)) / cfg.rates.camera_hz
+        want = np.interp(t, [k[0] for k in ch.height_profile], [k[1] for k in ch.height_profile])
+    return np.hypot(err_h, height - want)
+
+
+def _orbit_angle(uav: np.ndarray, target: np.ndarray) -> float:
+    """Total bearing change of the vehicle around the target, deg (360 = one full orbit)."""
+    rel = uav[:, :2] - target[:, :2]
+    bearing = np.unwrap(np.arctan2(rel[:, 1], rel[:, 0]))
+    return float(np.degrees(bearing.max() - bearing.min()))
+
+
+def _scale_ratio(truth: np.ndarray) -> float | None:
+    """Largest over smallest target box diagonal seen (5th/95th percentiles), or None."""
+    ok = np.isfinite(truth).all(axis=1)
+    if ok.sum() < 2:
+        return None
+    diag = np.hypot(truth[ok, 2], truth[ok, 3])
+    lo, hi = np.percentile(diag, [5, 95])
+    return float(hi / lo) if lo > 0 else None
 
 
 def _rms(x) -> float:
@@ -193,11 +218,19 @@ def summarise(rec: ClosedLoopRecord) -> dict:
                               "track": float(np.sum(rec.track_s)), "control": float(np.sum(rec.control_s)),
                               "physics": rec.physics_seconds},
         },
+        "disturbances": {
+            "camera_jitter_rms_deg": rec.jitter_rms_deg,
+            "jitter_dominant_hz": rec.jitter_hz,
+            "min_visible_fraction": float(np.nanmin(visible)) if n and np.isfinite(visible).any() else None,
+            "occluded_fraction": float(np.mean(np.nan_to_num(visible, nan=1.0) < 0.5)) if n else None,
+            "scale_ratio": _scale_ratio(truth),
+            "orbit_angle_deg": _orbit_angle(np.asarray(rec.uav_pos), np.asarray(rec.target_pos)) if n else None,
+        },
         "frames": n,
         "frames_planned": rec.n_planned,
         "events": rec.events,
         "error": rec.error,
     }
-    for section in ("tracking", "closed_loop", "effort", "runtime"):
+    for section in ("tracking", "closed_loop", "effort", "runtime", "disturbances"):
         summary[section] = {k: _none_if_nan(v) for k, v in summary[section].items()}
     return summary

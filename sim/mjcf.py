@@ -69,8 +69,18 @@ def _vehicle(cfg: SceneConfig) -> tuple[str, str]:
     pan_lo, pan_hi = gb.pan_range_deg
     tilt_lo, tilt_hi = gb.tilt_range_deg
     joint = f'damping="{gb.damping_nms}" armature="{gb.armature_kgm2}" limited="true"'
+    dist = cfg.disturbances
+    mount_close = []
+    if dist.mount_compliant:
+        # vibration isolator: the gimbal hangs on a roll/pitch spring-damper
+        spring = f'stiffness="{dist.mount_stiffness_nm_per_rad}" damping="{dist.mount_damping_nms}"'
+        parts += ['<body name="gimbal_mount" pos="0 0 -0.04">',
+                  f'<joint name="mount_roll" type="hinge" axis="1 0 0" {spring}/>',
+                  f'<joint name="mount_pitch" type="hinge" axis="0 1 0" {spring}/>',
+                  '<inertial pos="0 0 0" mass="0.03" diaginertia="1e-5 1e-5 1e-5"/>']
+        mount_close = ['</body>']
     parts += [
-        '<body name="gimbal_pan" pos="0 0 -0.06">',
+        f'<body name="gimbal_pan" pos="0 0 {-0.02 if dist.mount_compliant else -0.06}">',
         f'<joint name="pan" type="hinge" axis="0 0 1" range="{pan_lo} {pan_hi}" {joint} '
         f'ref="0"/>',
         f'<inertial pos="0 0 0" mass="{gb.pan_link_mass_kg}" diaginertia="1.2e-4 1.2e-4 1.6e-4"/>',
@@ -82,9 +92,9 @@ def _vehicle(cfg: SceneConfig) -> tuple[str, str]:
         f'<camera name="gimbal_cam" pos="0.036 0 0" xyaxes="0 -1 0 0 0 1" fovy="{fovy:.6f}"/>',
         # re-aimed and zoomed every frame by sim.truth to measure occlusion at a useful resolution
         f'<camera name="truth_cam" pos="0.036 0 0" xyaxes="0 -1 0 0 0 1" fovy="{fovy:.6f}"/>',
-        '</body>', '</body>', '</body>',
+        '</body>', '</body>', *mount_close, '</body>',
     ]
-    total = v.mass_kg + gb.pan_link_mass_kg + gb.tilt_link_mass_kg
+    total = v.mass_kg + gb.pan_link_mass_kg + gb.tilt_link_mass_kg + (0.03 if dist.mount_compliant else 0.0)
     t_max = v.thrust_to_weight * total * GRAVITY / 4
     acts = []
     for i, sign in enumerate(ROTOR_YAW_SIGN):
@@ -124,7 +134,9 @@ def compose(cfg: SceneConfig, town: Town, rng: np.random.Generator) -> Compositi
     assets = [f'<texture name="{t.name}" type="2d" builtin="flat" width="{t.width}" height="{t.height}" rgb1="0.5 0.5 0.5"/>'
               for t in tex]
     assets += [
-        '<texture name="sky" type="skybox" builtin="gradient" rgb1="0.52 0.68 0.88" rgb2="0.88 0.92 0.97" width="256" height="256"/>',
+        f'<texture name="sky" type="skybox" builtin="gradient" rgb1="{0.52 * env.sky_brightness:.3f} {0.68 * env.sky_brightness:.3f} '
+        f'{0.88 * env.sky_brightness:.3f}" rgb2="{0.88 * env.sky_brightness:.3f} {0.92 * env.sky_brightness:.3f} '
+        f'{0.97 * env.sky_brightness:.3f}" width="256" height="256"/>',
         '<material name="ground" texture="ground" texrepeat="1 1" specular="0.05" shininess="0.1"/>',
         '<material name="roof" texture="roof" texuniform="true" texrepeat="0.12 0.12" specular="0.1"/>',
         '<material name="foliage" texture="foliage" texuniform="true" texrepeat="0.6 0.6" specular="0.05"/>',
@@ -200,15 +212,15 @@ def compose(cfg: SceneConfig, town: Town, rng: np.random.Generator) -> Compositi
   <quality shadowsize="{env.shadow_map_px}" offsamples="0"/>
   <map znear="0.0005" zfar="6" haze="0.25" shadowclip="0.6" shadowscale="0.6"/>
   <headlight active="0"/>
-  <rgba haze="0.8 0.86 0.94 1"/>
+  <rgba haze="{0.8 * env.sky_brightness:.3f} {0.86 * env.sky_brightness:.3f} {0.94 * env.sky_brightness:.3f} 1"/>
 </visual>
 <asset>
 {chr(10).join(assets)}
 </asset>
 <worldbody>
 <light name="sun" directional="true" castshadow="{shadow}" pos="0 0 80" dir="{sun_dir[0]:.4f} {sun_dir[1]:.4f} {sun_dir[2]:.4f}"
-       diffuse="0.75 0.73 0.68" specular="0.2 0.2 0.2" ambient="{env.ambient} {env.ambient} {env.ambient + 0.03}"/>
-<light name="fill" directional="true" castshadow="false" pos="0 0 80" dir="0.3 0.2 -1" diffuse="0.18 0.19 0.22" specular="0 0 0"/>
+       diffuse="{0.75 * env.sun_intensity:.3f} {0.73 * env.sun_intensity:.3f} {0.68 * env.sun_intensity:.3f}" specular="0.2 0.2 0.2" ambient="{env.ambient} {env.ambient} {env.ambient + 0.03}"/>
+<light name="fill" directional="true" castshadow="false" pos="0 0 80" dir="0.3 0.2 -1" diffuse="{0.18 * env.sun_intensity:.3f} {0.19 * env.sun_intensity:.3f} {0.22 * env.sun_intensity:.3f}" specular="0 0 0"/>
 {chr(10).join(world)}
 {_target(cfg)}
 {vehicle}

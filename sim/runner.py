@@ -121,10 +121,17 @@ class ClosedLoop:
         ch = cfg.chase
         self.chase = ChaseController(ChaseParams(mode=ch.mode, standoff_distance_m=ch.standoff_distance_m,
                                                  standoff_height_m=ch.standoff_height_m,
-                                                 orbit_radius_m=ch.orbit_radius_m, orbit_rate_dps=ch.orbit_rate_dps))
+                                                 orbit_radius_m=ch.orbit_radius_m, orbit_rate_dps=ch.orbit_rate_dps,
+                                                 height_profile=ch.height_profile))
         self.estimator = ConstantVelocityKF()
         self.loss = TrackLossMonitor(options.track_loss)
         self._bgr = np.empty((self.K.height, self.K.width, 3), np.uint8)
+        from .disturbances import ImageDegrader
+
+        dist = cfg.disturbances
+        self.degrader = ImageDegrader(dist, np.random.default_rng(cfg.seed + 104729), self._bgr.shape)
+        self._blur_acc = np.zeros(self._bgr.shape, np.float32) if dist.motion_blur == "subframes" else None
+        self.world.record_camera = self.world.vibration.active or dist.motion_blur == "kernel"
 
     def _target_measurement(self, pending: _Pending) -> np.ndarray | None:
         x, y, bw, bh = pending.result.box
@@ -165,8 +172,7 @@ class ClosedLoop:
                 t = k / r.camera_hz
                 w.sync_kinematics()
                 t0 = time.perf_counter()
-                rgb = self.camera.render(w.data)
-                cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR, dst=self._bgr)
+                self._acquire(k)
                 t1 = time.perf_counter()
                 cam_pos, cam_rot = w.camera_pose()
                 ft = self.truth.measure(w.data, cam_pos, cam_rot, w.target_state(t))
@@ -236,7 +242,7 @@ class ClosedLoop:
                     ctrl_s += time.perf_counter() - tc
                     tp = time.perf_counter()
                     w.update_kinematics(now + dt_ctrl)
-                    w.step(phys_per_ctrl)
+                    w.step(phys_per_ctrl, on_step=self._subexposure if self._blur_acc is not None else None)
                     rec.physics_seconds += time.perf_counter() - tp
                     if c == 0:
                         rec.gimbal_rates.append(w.gimbal_rates())
@@ -248,6 +254,10 @@ class ClosedLoop:
                     self.observer.on_frame(rec, self._bgr, last_result if tracked else None)
                 if progress is not None:
                     progress(rec, time.perf_counter() - wall0)
+            if w.record_camera and w.vibration.active:
+                from .disturbances import camera_jitter
+
+                rec.jitter_rms_deg, rec.jitter_hz = camera_jitter(np.asarray(w.camera_rotations), w.dt)
         except SimulationDiverged as exc:
             rec.error = f"SimulationDiverged: {exc}"
         except KeyboardInterrupt:
@@ -259,6 +269,45 @@ class ClosedLoop:
             if self.observer is not None:
                 self.observer.close(rec.error)
         return rec
+
+    def _acquire(self, k: int) -> None:
+        """Render frame ``k`` into ``self._bgr``, with motion blur and image degradations applied."""
+        w, dist = self.world, self.cfg.disturbances
+        rgb = self.camera.render(w.data)
+        if self._blur_acc is not None and k > 0:
+            self._blur_acc += rgb
+            frame = self._blur_acc / np.float32(self._blur_n + 1)
+            cv2.cvtColor(np.rint(frame).astype(np.uint8), cv2.COLOR_RGB2BGR, dst=self._bgr)
+        else:
+            cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR, dst=self._bgr)
+        if self._blur_acc is not None:
+            self._blur_acc[:] = 0
+            self._blur_n = 0
+            frame_dt = 1.0 / self.cfg.rates.camera_hz
+            t_next = (k + 1) * frame_dt
+            n = dist.blur_subframes
+            # the previous n-1 sub-exposures, evenly spread over the exposure before the next frame
+            self._blur_times = [t_next - dist.exposure_ms / 1000.0 * (n - 1 - i) / max(n - 1, 1) for i in range(n - 1)]
+        if dist.motion_blur == "kernel" and len(w.camera_rotations) >= 2:
+            from .disturbances import blur_kernel_from_rate
+
+            r0, r1 = w.camera_rotations[-2], w.camera_rotations[-1]
+            rel = r0.T @ r1
+            omega = np.array([rel[2, 1] - rel[1, 2], rel[0, 2] - rel[2, 0], rel[1, 0] - rel[0, 1]]) / (2 * w.dt)
+            kernel = blur_kernel_from_rate(omega, dist.exposure_ms / 1000.0, self.K.fx)
+            if kernel is not None:
+                cv2.filter2D(self._bgr, -1, kernel, dst=self._bgr)
+            w.camera_rotations = w.camera_rotations[-2:] if not w.vibration.active else w.camera_rotations
+        if self.degrader.active:
+            self.degrader.apply(self._bgr)
+
+    def _subexposure(self, t: float) -> None:
+        """Add a sub-exposure render when the physics passes one of this frame's sub-exposure times."""
+        if self._blur_times and t >= self._blur_times[0] - 1e-9:
+            self._blur_times.pop(0)
+            self.world.sync_kinematics()
+            self._blur_acc += self.camera.render(self.world.data)
+            self._blur_n += 1
 
     def _yaw(self) -> float:
         rot = self.world.uav_rotation()

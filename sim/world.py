@@ -132,6 +132,14 @@ class World:
                           int(m.body_mocapid[name(mujoco.mjtObj.mjOBJ_BODY, body)]), height)
                          for body, height in self.composition.shadow_casters]
         self._base_sun = m.light_diffuse[0].copy()
+        from .disturbances import RotorVibration, Wind
+
+        vib_rng, wind_rng = _streams(cfg.seed + 7919, 2)
+        self.vibration = RotorVibration(cfg.disturbances, self.rotors.positions, -np.array(ROTOR_YAW_SIGN),
+                                        self.rotors.hover_thrust, vib_rng)
+        self.wind = Wind(cfg.disturbances, wind_rng)
+        self.camera_rotations: list[np.ndarray] = []  # camera orientation after every physics step
+        self.record_camera = False
         self.reset()
 
     # -------------------------------------------------------------- state
@@ -185,8 +193,10 @@ class World:
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_camlight(self.model, self.data)
 
-    def step(self, n: int, external_force: np.ndarray | None = None) -> None:
-        """Advance ``n`` physics steps with linear drag (and an optional extra world force, N).
+    def step(self, n: int, external_force: np.ndarray | None = None, on_step=None) -> None:
+        """Advance ``n`` physics steps with drag relative to the wind, rotor vibration and an optional extra world force.
+
+        ``on_step(time)`` is called after each step (sub-exposure rendering).
 
         Raises
         ------
@@ -195,15 +205,27 @@ class World:
         """
         d, m = self.data, self.model
         b = self.uav_body
+        vib, wind = self.vibration, self.wind
         for _ in range(n):
-            force = -self._drag * d.qvel[0:3]
+            air = wind.step(self.dt) if wind.active else 0.0
+            force = -self._drag * (d.qvel[0:3] - air)
             if external_force is not None:
                 force = force + external_force
             # xfrc_applied acts at the airframe's COM; move it to the whole vehicle's COM (gimbal included)
             lever = d.subtree_com[b] - d.xipos[b]
+            torque = np.cross(lever, force)
+            if vib.active:
+                f_body, t_body = vib.body_wrench(d.act[self.motor_act], self.dt)
+                rot = d.xmat[b].reshape(3, 3)
+                force = force + rot @ f_body
+                torque = torque + rot @ t_body
             d.xfrc_applied[b, 0:3] = force
-            d.xfrc_applied[b, 3:6] = np.cross(lever, force)
+            d.xfrc_applied[b, 3:6] = torque
             mujoco.mj_step(m, d)
+            if self.record_camera:
+                self.camera_rotations.append(d.cam_xmat[self.camera_id].reshape(3, 3).copy())
+            if on_step is not None:
+                on_step(d.time)
         if not np.all(np.isfinite(d.qpos)) or not np.all(np.isfinite(d.qvel)):
             raise SimulationDiverged(f"NaN state at t={d.time:.3f}")
         if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:

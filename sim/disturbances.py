@@ -1,0 +1,170 @@
+"""Disturbances: rotor imbalance vibration, wind with gusts, and image degradations."""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from scenes.config import DisturbanceConfig
+
+
+class RotorVibration:
+    """Imbalance forces of the four rotors, applied to the airframe every physics step.
+
+    Each rotor spins at ``hover_rpm * sqrt(thrust / hover_thrust)``; its
+    imbalance ``m e`` produces a force of ``m e w^2`` rotating in the rotor
+    plane at the rotor's angle (and harmonics ``h * angle`` with the given
+    relative amplitudes), applied at the rotor hub.
+
+    Parameters
+    ----------
+    cfg : DisturbanceConfig
+    rotor_xy : ndarray, shape (4, 2)
+        Hub positions in the body frame, m.
+    spin : ndarray, shape (4,)
+        +1 for counter-clockwise rotors, -1 for clockwise.
+    hover_thrust : float
+        Per-rotor thrust at hover, N.
+    rng : numpy.random.Generator
+        Draws the initial rotor phases.
+    """
+
+    def __init__(self, cfg: DisturbanceConfig, rotor_xy: np.ndarray, spin: np.ndarray, hover_thrust: float,
+                 rng: np.random.Generator) -> None:
+        self.imbalance = cfg.imbalance_gmm * 1e-6  # kg m
+        self.harmonics = np.asarray(cfg.harmonics, float)
+        self.omega_hover = cfg.hover_rotor_rpm * 2 * math.pi / 60.0
+        self.hover_thrust = hover_thrust
+        self.r = np.column_stack([rotor_xy, np.full(4, 0.03)])
+        self.spin = np.asarray(spin, float)
+        self.phase = rng.uniform(0, 2 * math.pi, 4)
+        self.orders = np.arange(1, len(self.harmonics) + 1, dtype=float)
+
+    @property
+    def active(self) -> bool:
+        return self.imbalance > 0
+
+    def rotor_speeds(self, thrusts: np.ndarray) -> np.ndarray:
+        """Rotor angular speeds (4,), rad/s."""
+        return self.omega_hover * np.sqrt(np.maximum(thrusts, 0.0) / self.hover_thrust)
+
+    def body_wrench(self, thrusts: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Advance the rotor phases by ``dt`` and return (force, torque) in the body frame."""
+        omega = self.rotor_speeds(thrusts)
+        self.phase = (self.phase + self.spin * omega * dt) % (2 * math.pi)
+        ang = self.orders[None, :] * self.phase[:, None]  # (4, H)
+        mag = self.imbalance * omega[:, None] ** 2 * self.harmonics[None, :]
+        f = np.zeros((4, 3))
+        f[:, 0] = (mag * np.cos(ang)).sum(axis=1)
+        f[:, 1] = (mag * np.sin(ang)).sum(axis=1)
+        return f.sum(axis=0), np.cross(self.r, f).sum(axis=0)
+
+
+class Wind:
+    """Mean wind plus Ornstein-Uhlenbeck gusts per axis (seeded), world frame, m/s."""
+
+    def __init__(self, cfg: DisturbanceConfig, rng: np.random.Generator) -> None:
+        self.mean = np.asarray(cfg.wind_mps, float)
+        self.std = cfg.gust_std_mps
+        self.tau = cfg.gust_tau_s
+        self.rng = rng
+        self.gust = np.zeros(3)
+
+    @property
+    def active(self) -> bool:
+        return bool(np.any(self.mean != 0) or self.std > 0)
+
+    def step(self, dt: float) -> np.ndarray:
+        """Advance the gusts by ``dt`` (exact OU discretisation) and return the wind velocity (3,)."""
+        if self.std > 0:
+            a = math.exp(-dt / self.tau)
+            self.gust = a * self.gust + self.std * math.sqrt(1 - a * a) * self.rng.standard_normal(3)
+        return self.mean + self.gust
+
+
+class ImageDegrader:
+    """Exposure change, sensor noise and JPEG compression of BGR frames (seeded).
+
+    Parameters
+    ----------
+    cfg : DisturbanceConfig
+    rng : numpy.random.Generator
+    shape : tuple
+        Frame shape (H, W, 3), for the preallocated buffers.
+    """
+
+    def __init__(self, cfg: DisturbanceConfig, rng: np.random.Generator, shape: tuple[int, ...]) -> None:
+        self.cfg = cfg
+        self.rng = rng
+        self._f = np.empty(shape, np.float32)
+        self._noise = np.empty(shape, np.float32)
+
+    @property
+    def active(self) -> bool:
+        c = self.cfg
+        return c.exposure_gain != 1.0 or c.sensor_noise_std > 0 or c.jpeg_quality > 0
+
+    def apply(self, bgr: np.ndarray) -> np.ndarray:
+        """Degrade ``bgr`` in place and return it."""
+        c = self.cfg
+        if c.exposure_gain != 1.0 or c.sensor_noise_std > 0:
+            np.multiply(bgr, np.float32(c.exposure_gain), out=self._f, casting="unsafe")
+            if c.sensor_noise_std > 0:
+                self._noise[:] = self.rng.standard_normal(self._f.shape, dtype=np.float32)
+                self._f += np.float32(c.sensor_noise_std) * self._noise
+            np.clip(self._f, 0, 255, out=self._f)
+            np.rint(self._f, out=self._f)
+            bgr[:] = self._f.astype(np.uint8)
+        if c.jpeg_quality > 0:
+            ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, int(c.jpeg_quality)])
+            bgr[:] = cv2.imdecode(buf, cv2.IMREAD_COLOR)
+        return bgr
+
+
+def blur_kernel_from_rate(omega_cam: np.ndarray, exposure_s: float, focal_px: float) -> np.ndarray | None:
+    """Linear motion-blur kernel for a camera rotating at ``omega_cam`` (camera frame, rad/s).
+
+    Rotation about the camera's x axis moves the image vertically and about
+    y horizontally by ``focal * angle``; roll is ignored. Returns a
+    normalised 2-D kernel, or None when the smear is under one pixel.
+    """
+    dx = -omega_cam[1] * exposure_s * focal_px
+    dy = omega_cam[0] * exposure_s * focal_px
+    length = math.hypot(dx, dy)
+    if length < 1.0:
+        return None
+    n = int(math.ceil(length)) | 1
+    k = np.zeros((n, n), np.float32)
+    c = n // 2
+    steps = max(2 * n, 8)
+    for s in np.linspace(-0.5, 0.5, steps):
+        x, y = int(round(c + s * dx)), int(round(c + s * dy))
+        if 0 <= x < n and 0 <= y < n:
+            k[y, x] += 1
+    return k / k.sum()
+
+
+def camera_jitter(rot_series: np.ndarray, dt: float, cutoff_hz: float = 15.0) -> tuple[float, float]:
+    """RMS camera jitter (deg) above ``cutoff_hz`` and its dominant frequency (Hz).
+
+    Parameters
+    ----------
+    rot_series : ndarray, shape (N, 3, 3)
+        Camera orientation sampled every ``dt`` seconds.
+    """
+    if len(rot_series) < 16:
+        return float("nan"), float("nan")
+    ref = rot_series[0]
+    # small-angle rotation vector of each sample relative to the first, about the camera axes
+    rel = np.einsum("ji,njk->nik", ref, rot_series)
+    ang = np.stack([rel[:, 2, 1] - rel[:, 1, 2], rel[:, 0, 2] - rel[:, 2, 0], rel[:, 1, 0] - rel[:, 0, 1]], axis=1) / 2
+    ang = np.degrees(ang - ang.mean(axis=0))
+    spec = np.fft.rfft(ang, axis=0)
+    freqs = np.fft.rfftfreq(len(ang), dt)
+    spec[freqs < cutoff_hz] = 0
+    high = np.fft.irfft(spec, n=len(ang), axis=0)
+    rms = float(np.sqrt(np.mean(np.sum(high**2, axis=1))))
+    power = np.sum(np.abs(spec) ** 2, axis=1)
+    return rms, float(freqs[int(np.argmax(power))]) if power.max() > 0 else float("nan")

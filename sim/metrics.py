@@ -50,6 +50,7 @@ class ClosedLoopRecord:
     track_s: list = field(default_factory=list)
     control_s: list = field(default_factory=list)
     events: list = field(default_factory=list)
+    brightness: list = field(default_factory=list)  # mean frame intensity, 0-255
     jitter_rms_deg: float | None = None  # camera jitter above 15 Hz, deg RMS (vibration runs)
     jitter_hz: float | None = None  # its dominant frequency, Hz
     physics_seconds: float = 0.0
@@ -224,6 +225,7 @@ def summarise(rec: ClosedLoopRecord) -> dict:
             "min_visible_fraction": float(np.nanmin(visible)) if n and np.isfinite(visible).any() else None,
             "occluded_fraction": float(np.mean(np.nan_to_num(visible, nan=1.0) < 0.5)) if n else None,
             "scale_ratio": _scale_ratio(truth),
+            "mean_brightness": float(np.mean(rec.brightness)) if rec.brightness else None,
             "orbit_angle_deg": _orbit_angle(np.asarray(rec.uav_pos), np.asarray(rec.target_pos)) if n else None,
         },
         "frames": n,

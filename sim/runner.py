@@ -173,6 +173,7 @@ class ClosedLoop:
                 w.sync_kinematics()
                 t0 = time.perf_counter()
                 self._acquire(k)
+                rec.brightness.append(float(self._bgr[::8, ::8].mean()))
                 t1 = time.perf_counter()
                 cam_pos, cam_rot = w.camera_pose()
                 ft = self.truth.measure(w.data, cam_pos, cam_rot, w.target_state(t))

@@ -98,3 +98,20 @@ def test_mean_ci():
     m, h = mean_ci([1.0, 2.0, 3.0])
     assert m == 2.0 and abs(h - 2.4841) < 1e-3
     assert mean_ci([5.0]) == (5.0, 0.0)
+
+
+def test_export_is_a_uav123_sequence_bench_can_read(tmp_path):
+    from tracker.benchmark import load_dataset
+
+    res = subprocess.run([sys.executable, "-m", "sim.cli", "export", "person_walk", "--out", str(tmp_path), "--frames",
+                          "12"], capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    manifest = json.loads((tmp_path / "sequences.json").read_text())
+    assert manifest["person_walk"] == {"folder": "person_walk", "first_frame": 1, "last_frame": 12}
+    (seq,) = load_dataset(tmp_path)
+    assert len(seq) == 12 and seq.ground_truth.shape == (12, 4)
+    out = tmp_path / "bench"
+    res = subprocess.run([sys.executable, "-m", "sim.cli", "bench", "--data", str(tmp_path), "--trackers", "cpcf",
+                          "--out", str(out), "--quiet"], capture_output=True, text=True, timeout=600)
+    assert res.returncode == 0, res.stderr
+    assert json.loads((out / "metrics.json").read_text())["cpcf"]["sequences"]["person_walk"]["precision"] >= 0.9

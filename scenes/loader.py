@@ -137,7 +137,7 @@ _RANGES: tuple[tuple[str, Any, str], ...] = (
      "needs increasing times and heights > 1 m"),
     ("disturbances.mount_stiffness_nm_per_rad", lambda v: v > 0, "must be positive"),
     ("disturbances.mount_damping_nms", lambda v: v >= 0, "must be >= 0"),
-    ("disturbances.imbalance_gmm", lambda v: 0 <= v <= 200, "must be in [0, 200] g mm"),
+    ("disturbances.imbalance_gmm", lambda v: 0 <= v <= 1000, "must be in [0, 1000] g mm"),
     ("disturbances.harmonics", lambda v: len(v) >= 1 and all(a >= 0 for a in v), "needs >= 1 amplitude >= 0"),
     ("disturbances.hover_rotor_rpm", lambda v: 500 <= v <= 30000, "must be in [500, 30000] rpm"),
     ("disturbances.gust_std_mps", lambda v: v >= 0, "must be >= 0"),

@@ -63,6 +63,7 @@ def write_report(sweep: Sweep, records: list[dict], out: Path) -> Path:
                     ax.errorbar(xs, m[:, 0], yerr=m[:, 1], marker="o", capsize=3, label=tracker)
             ax.set_xlabel(param)
             ax.set_ylabel(label)
+            ax.set_ylim(0, 1.05 if key != "time_to_first_loss_s" else max(duration, 1.0) * 1.05)
             ax.grid(True, alpha=0.3)
         np.atleast_1d(axes)[0].legend(fontsize=8)
         fig.suptitle(f"{sweep.name}: robustness vs {param}")

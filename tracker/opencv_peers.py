@@ -9,6 +9,10 @@ from .errors import TrackerInputError, TrackerUnavailableError
 from .frames import FrameGuard, check_box
 from .result import TrackResult
 
+# OpenCV trackers only say found / not found; on CPCF's PSRM scale that is its clamp (50) or 0, so one
+# track-loss threshold serves every tracker.
+FOUND_SCORE = 50.0
+
 # name -> (factory attribute names tried in order, package that provides it)
 OPENCV_TRACKERS = {
     "csrt": (("TrackerCSRT_create", "legacy.TrackerCSRT_create"), "opencv-contrib-python-headless"),
@@ -82,6 +86,6 @@ class OpenCVTracker:
         if ok:
             x, y, w, h = (float(v) for v in rect)
             self._last_box = (x + 1.0, y + 1.0, w, h)
-            return TrackResult(box=self._last_box, score=1.0)
+            return TrackResult(box=self._last_box, score=FOUND_SCORE)
         # OpenCV reports a loss; keep the last box so that metrics count a miss honestly.
         return TrackResult(box=self._last_box, score=0.0)

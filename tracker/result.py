@@ -17,8 +17,9 @@ class TrackResult:
         (x, y, w, h) in pixels, in the same convention as the init box
         (1-based for UAV123 data).
     score : float
-        Confidence; the unclamped PSRM for CPCF/SRDCF, NaN when the tracker
-        gives none.
+        Confidence on CPCF's PSRM scale: the unclamped PSRM for CPCF/SRDCF;
+        50 (the PSRM clamp) or 0 for trackers that only report found / lost
+        (OpenCV's); NaN on a first frame.
     response : ndarray, shape (Hc, Wc), float32, or None
         Detection response at feature resolution, fftshifted so that zero
         displacement is at the centre. None on the first frame and for

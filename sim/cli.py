@@ -200,7 +200,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
           f"standoff rms {fmt(cl['standoff_error_rms_m'], '.2f')} m  losses {cl['track_losses']} ({cl['lost_seconds']:.1f} s)")
     print(f"  runtime      {rt['sim_seconds']:.1f} s simulated in {rt['wall_seconds']:.1f} s "
           f"(x{fmt(rt['realtime_factor'], '.2f')} real time), tracker {fmt(rt['tracker_fps'], '.0f')} fps, "
-          f"render {fmt(rt['render_fps'], '.0f')} fps{'' if summary['deterministic'] else '  [realtime mode: non-deterministic]'}")
+          f"render {fmt(rt['render_fps'], '.0f')} fps{'' if summary['deterministic'] else '  [non-deterministic run]'}")
     if record.error:
         print(f"uavtrack run: error: {record.error} (partial results written to {out})", file=sys.stderr)
         return 130 if record.error == "interrupted" else EXIT_BAD_INPUT

@@ -24,7 +24,7 @@ class ClosedLoopRecord:
 
     cfg: SceneConfig
     tracker: str
-    realtime: bool
+    realtime: bool  # results depend on this machine (--realtime, or a tracker that cannot be seeded)
     n_planned: int
     intrinsics: Intrinsics
     t: list = field(default_factory=list)

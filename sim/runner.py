@@ -37,6 +37,7 @@ class OracleTracker:
 
     name = "oracle"
     features = ["ground-truth"]
+    deterministic = True
 
     def __init__(self) -> None:
         self.truth_box: np.ndarray | None = None
@@ -159,7 +160,8 @@ class ClosedLoop:
         dt_ctrl = 1.0 / r.control_hz
         duration = opt.duration_s if opt.duration_s is not None else cfg.duration_s
         n_frames = int(round(duration * r.camera_hz))
-        rec = ClosedLoopRecord(cfg=cfg, tracker=opt.tracker, realtime=opt.realtime, n_planned=n_frames,
+        repeatable = getattr(self.tracker, "deterministic", True) and not opt.realtime
+        rec = ClosedLoopRecord(cfg=cfg, tracker=opt.tracker, realtime=not repeatable, n_planned=n_frames,
                                intrinsics=self.K)
         pending: deque[_Pending] = deque()
         busy_until = -1.0

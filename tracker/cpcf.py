@@ -71,6 +71,7 @@ class CPCFTracker:
         self._guard = FrameGuard()
         self.features: list[str] = []
         self.diagnostics = False  # also compute the consistency map (for logging; costs ~0.3 ms)
+        self.deterministic = True
 
     # ------------------------------------------------------------------ set-up
     def initialize(self, frame: np.ndarray, box) -> TrackResult:

@@ -57,6 +57,8 @@ class OpenCVTracker:
                 f"tracker {name!r} needs an OpenCV build with the contrib modules (pip package {pkg}); "
                 f"the installed cv2 {cv2.__version__} does not provide it")
         self.name = name
+        # OpenCV's MIL draws its samples from an RNG it does not let us seed: runs with it are not repeatable
+        self.deterministic = name != "mil"
         self._factory = factory
         self._guard = FrameGuard()
         self.features: list[str] = [f"opencv-{cv2.__version__}"]

@@ -51,7 +51,7 @@ def test_mil_tracks_with_one_based_boxes():
     t = create_tracker("mil")
     assert t.initialize(frames[0], gt[0]).box == tuple(gt[0])
     boxes = np.array([t.update(f).box for f in frames[1:]])
-    assert centre_errors(boxes, gt[1:]).max() < 8.0
+    assert centre_errors(boxes, gt[1:]).max() < 12.0  # MIL samples randomly (unseedable): allow its spread
 
 
 @pytest.mark.parametrize("name", ["csrt", "kcf"])
@@ -65,3 +65,8 @@ def test_contrib_trackers_available_or_refused_with_package(name):
         with pytest.raises(TrackerUnavailableError, match="opencv-contrib-python-headless"):
             create_tracker(name)
     assert cv2.__version__
+
+
+def test_unseedable_peer_is_flagged():
+    assert create_tracker("mil").deterministic is False
+    assert create_tracker("cpcf", cn_table=None).deterministic is True

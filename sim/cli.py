@@ -204,6 +204,15 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if record.error:
         print(f"uavtrack run: error: {record.error} (partial results written to {out})", file=sys.stderr)
         return 130 if record.error == "interrupted" else EXIT_BAD_INPUT
+    if args.serve_web:
+        import time
+
+        print("run finished; still serving the web viewer - press Ctrl-C to stop", flush=True)
+        try:
+            while True:
+                time.sleep(3600)
+        except KeyboardInterrupt:
+            pass
     return 0
 
 

@@ -95,16 +95,12 @@ def _iou(a, b):
     return inter / (a[2] * a[3] + b[2] * b[3] - inter)
 
 
-def _look_at_target(world, t, back=14.0, up=12.0):
-    world.update_kinematics(t)
-    st = world.target_state(t)
-    heading = np.array([np.cos(st.yaw), np.sin(st.yaw), 0])
-    pos = st.position - back * heading + [0, 0, up]
-    world.data.qpos[0:3] = pos
-    world.data.qpos[3:7] = [np.cos(st.yaw / 2), 0, 0, np.sin(st.yaw / 2)]
-    world.data.qpos[world._tilt_q] = np.arctan2(up, back)
-    mujoco.mj_forward(world.model, world.data)
-    return st
+def _look_at_target(world, t):
+    """Place the vehicle at the scene's standoff behind the target (sim.frames does it for `render`)."""
+    from sim.frames import place_behind_target
+
+    place_behind_target(world, t)
+    return world.target_state(t)
 
 
 @pytest.mark.rendering
@@ -117,9 +113,8 @@ def test_projected_box_matches_full_resolution_segmentation(scene):
     K = Intrinsics.from_fov(c.width, c.height, c.hfov_deg)
     truth = GroundTruth(world.model, world.target_body, world.target_geoms, world.truth_camera_id, K)
     seg = CameraRenderer(world.model, world.camera_id, c.width, c.height, segmentation=True)
-    back, up = cfg.chase.standoff_distance_m, cfg.chase.standoff_height_m
     for t in (5.0, 20.0):
-        st = _look_at_target(world, t, back, up)
+        st = _look_at_target(world, t)
         pos, rot = world.camera_pose()
         ft = truth.measure(world.data, pos, rot, st)
         s = seg.render(world.data)

@@ -81,3 +81,36 @@ def test_stress_metrics():
     assert abs(_orbit_angle(uav, np.zeros((200, 3))) - 432) < 1
     boxes = np.column_stack([np.zeros(100), np.zeros(100), np.linspace(10, 50, 100), np.linspace(10, 50, 100)])
     assert 3.5 < _scale_ratio(boxes) < 5.0
+
+
+class _LastFrame:
+    def __init__(self):
+        self.frames = []
+
+    def on_frame(self, record, bgr, result):
+        self.frames.append(bgr.copy())
+
+    def on_event(self, event):
+        pass
+
+    def close(self, error=None):
+        pass
+
+
+@pytest.mark.rendering
+@pytest.mark.parametrize("mode,scene", [("subframes", "fast_motion"), ("kernel", "vibration")])
+def test_motion_blur_smooths_frames(mode, scene):
+    """Sub-exposures smear the moving scene; the kernel smears by the camera's rotation (vibration here)."""
+    import cv2
+
+    from sim.runner import ClosedLoop, RunOptions
+
+    sharpness = {}
+    for blur in ("off", mode):
+        cfg = load_scene(scene, {"environment.texture_px": 512, "disturbances.motion_blur": blur,
+                                         "disturbances.exposure_ms": 30.0, "disturbances.blur_subframes": 6})
+        obs = _LastFrame()
+        ClosedLoop(cfg, RunOptions(tracker="oracle", duration_s=3.0), observer=obs).run()
+        sharpness[blur] = np.mean([cv2.Laplacian(cv2.cvtColor(f, cv2.COLOR_BGR2GRAY), cv2.CV_64F).var()
+                                   for f in obs.frames[-30:]])
+    assert sharpness[mode] < 0.97 * sharpness["off"]

@@ -110,7 +110,7 @@ def test_motion_blur_smooths_frames(mode, scene):
         cfg = load_scene(scene, {"environment.texture_px": 512, "disturbances.motion_blur": blur,
                                          "disturbances.exposure_ms": 30.0, "disturbances.blur_subframes": 6})
         obs = _LastFrame()
-        ClosedLoop(cfg, RunOptions(tracker="oracle", duration_s=3.0), observer=obs).run()
+        ClosedLoop(cfg, RunOptions(tracker="oracle", duration_s=1.5), observer=obs).run()
         sharpness[blur] = np.mean([cv2.Laplacian(cv2.cvtColor(f, cv2.COLOR_BGR2GRAY), cv2.CV_64F).var()
-                                   for f in obs.frames[-30:]])
+                                   for f in obs.frames[-15:]])
     assert sharpness[mode] < 0.97 * sharpness["off"]

@@ -10,7 +10,6 @@ import numpy as np
 from scipy import fft as sfft
 
 from .color_names import find_cn_table, load_cn_table
-from .errors import AssetError
 from .features import FeatureExtractor, FeatureLayout
 from .frames import FrameGuard, check_box
 from .params import CPCFParams

@@ -5,7 +5,7 @@ import pytest
 
 from scenes.config import DisturbanceConfig
 from scenes.loader import load_scene
-from sim.disturbances import ImageDegrader, RotorVibration, Wind, blur_kernel_from_rate, camera_jitter
+from sim.disturbances import ImageDegrader, RotorVibration, Wind, blur_kernel_from_rate
 from sim.metrics import _orbit_angle, _scale_ratio
 from sim.world import World
 

@@ -167,9 +167,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else default_run_dir(Path("runs"), cfg, args.tracker)
     options = RunOptions(tracker=args.tracker, duration_s=args.duration, realtime=args.realtime,
                          onboard_speed=args.onboard_speed, cn_table=args.cn_table or "auto")
-    # SIGTERM ends the run like Ctrl-C: what was recorded is still written
-    signal.signal(signal.SIGTERM, lambda *_: (_ for _ in ()).throw(KeyboardInterrupt()))
     loop = ClosedLoop(cfg, options)
+    # Ctrl-C and SIGTERM end the run at the next frame boundary, so the summary and the log agree
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: setattr(loop, "stop_requested", True))
     if not args.no_rrd or args.spawn or args.connect or args.serve_web:
         from sim.rerun_log import RerunLogger, RerunSinks
 
@@ -187,6 +188,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
                 bar.set_postfix(rtf=f"{len(rec) / cfg.rates.camera_hz / max(wall, 1e-9):.2f}",
                                 in_frame=f"{sum(rec.in_frame) / len(rec):.3f}")
         record = loop.run(progress=progress)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
     summary = write_summary(record, out)
     tr, cl, rt = summary["tracking"], summary["closed_loop"], summary["runtime"]
 

@@ -126,6 +126,7 @@ class ClosedLoop:
                                                  height_profile=ch.height_profile))
         self.estimator = ConstantVelocityKF()
         self.loss = TrackLossMonitor(options.track_loss)
+        self.stop_requested = False  # set from a signal handler: the run ends cleanly at the next frame boundary
         self._bgr = np.empty((self.K.height, self.K.width, 3), np.uint8)
         from .disturbances import ImageDegrader
 
@@ -171,6 +172,9 @@ class ClosedLoop:
         hold_pos = None
         try:
             for k in range(n_frames):
+                if self.stop_requested:
+                    rec.error = "interrupted"
+                    break
                 t = k / r.camera_hz
                 w.sync_kinematics()
                 t0 = time.perf_counter()

@@ -146,6 +146,12 @@ def blur_kernel_from_rate(omega_cam: np.ndarray, exposure_s: float, focal_px: fl
     return k / k.sum()
 
 
+def small_rotation(rel: np.ndarray) -> np.ndarray:
+    """Rotation vector of small rotation matrices, (..., 3) from (..., 3, 3), rad (vee of the skew part)."""
+    return np.stack([rel[..., 2, 1] - rel[..., 1, 2], rel[..., 0, 2] - rel[..., 2, 0],
+                     rel[..., 1, 0] - rel[..., 0, 1]], axis=-1) / 2
+
+
 def camera_jitter(rot_series: np.ndarray, dt: float, cutoff_hz: float = 15.0) -> tuple[float, float]:
     """RMS camera jitter (deg) above ``cutoff_hz`` and its dominant frequency (Hz).
 
@@ -158,8 +164,7 @@ def camera_jitter(rot_series: np.ndarray, dt: float, cutoff_hz: float = 15.0) ->
         return float("nan"), float("nan")
     ref = rot_series[0]
     # small-angle rotation vector of each sample relative to the first, about the camera axes
-    rel = np.einsum("ji,njk->nik", ref, rot_series)
-    ang = np.stack([rel[:, 2, 1] - rel[:, 1, 2], rel[:, 0, 2] - rel[:, 2, 0], rel[:, 1, 0] - rel[:, 0, 1]], axis=1) / 2
+    ang = small_rotation(np.einsum("ji,njk->nik", ref, rot_series))
     ang = np.degrees(ang - ang.mean(axis=0))
     spec = np.fft.rfft(ang, axis=0)
     freqs = np.fft.rfftfreq(len(ang), dt)

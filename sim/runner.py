@@ -135,7 +135,8 @@ class ClosedLoop:
         self._blur_acc = np.zeros(self._bgr.shape, np.float32) if dist.motion_blur == "subframes" else None
         self.world.record_camera = self.world.vibration.active or dist.motion_blur == "kernel"
 
-    def _target_measurement(self, pending: _Pending) -> np.ndarray | None:
+    def _target_measurement(self, pending: _Pending) -> tuple[np.ndarray, np.ndarray] | None:
+        """World ray (3,) through the box centre and the target position (3,) it implies, or None."""
         x, y, bw, bh = pending.result.box
         if not all(math.isfinite(v) for v in (x, y, bw, bh)):
             return None
@@ -144,9 +145,10 @@ class ClosedLoop:
         ray = pending.cam_rot @ pixel_to_ray(u, v, K.fx, K.fy, K.cx, K.cy)
         kind = self.cfg.target.kind
         if kind == "drone":
-            rng = range_from_size(bw, bh, K.fx, TARGET_SIZE[kind])
-            return pending.cam_pos + rng * ray
-        return ground_intersection(pending.cam_pos, ray, TARGET_CENTRE_HEIGHT[kind])
+            position = pending.cam_pos + range_from_size(bw, bh, K.fx, TARGET_SIZE[kind]) * ray
+        else:
+            position = ground_intersection(pending.cam_pos, ray, TARGET_CENTRE_HEIGHT[kind])
+        return None if position is None else (ray, position)
 
     def run(self, progress=None) -> ClosedLoopRecord:
         """Run to the end (or until divergence); returns everything recorded.
@@ -218,11 +220,9 @@ class ClosedLoop:
                             continue
                         meas = self._target_measurement(pnd)
                         if meas is not None:
-                            x, y, bw, bh = pnd.result.box
-                            self.gimbal_ctrl.set_target_ray(
-                                pnd.cam_rot @ pixel_to_ray(x - 1 + bw / 2, y - 1 + bh / 2, self.K.fx, self.K.fy,
-                                                           self.K.cx, self.K.cy))
-                            self.estimator.update(meas)
+                            ray, position = meas
+                            self.gimbal_ctrl.set_target_ray(ray)
+                            self.estimator.update(position)
                     self.estimator.predict(dt_ctrl)
                     if self.loss.lost:
                         if hold_pos is None:
@@ -298,9 +298,9 @@ class ClosedLoop:
         if dist.motion_blur == "kernel" and len(w.camera_rotations) >= 2:
             from .disturbances import blur_kernel_from_rate
 
-            r0, r1 = w.camera_rotations[-2], w.camera_rotations[-1]
-            rel = r0.T @ r1
-            omega = np.array([rel[2, 1] - rel[1, 2], rel[0, 2] - rel[2, 0], rel[1, 0] - rel[0, 1]]) / (2 * w.dt)
+            from .disturbances import small_rotation
+
+            omega = small_rotation(w.camera_rotations[-2].T @ w.camera_rotations[-1]) / w.dt
             kernel = blur_kernel_from_rate(omega, dist.exposure_ms / 1000.0, self.K.fx)
             if kernel is not None:
                 cv2.filter2D(self._bgr, -1, kernel, dst=self._bgr)

@@ -1,0 +1,206 @@
+"""One leaderboard: real frames, simulated frames and the closed-loop studies, one row per tracker.
+
+Usage::
+
+    python benchmarks/leaderboard.py [--real DIR] [--sim DIR | --export-sim DIR [--frames N]]
+        [--studies docs/studies/vibration,docs/studies/viewpoint] [--trackers cpcf,cpcf_paper,srdcf,nanotrack,mil]
+        [--out docs/leaderboard]
+
+Columns:
+
+- P (precision at 20 px) and AUC, mean over the real UAV123@10fps sequences (``--real``, default
+  ``$UAVTRACK_UAV123``), and the median fps over them (one thread, frames preloaded, tracker calls only);
+- P and AUC, mean over simulated sequences written by ``uavtrack export`` from each stress scene
+  (``--export-sim DIR`` writes them first, oracle-steered, so every tracker sees the same frames);
+- for each study folder, at its hardest level (the last level of its swept parameter): the mean in-frame
+  ratio and the Kaplan-Meier median time to first loss, counted with the studies' own rule (a crash is a
+  loss at its time; see docs/notes/stats.md).
+
+Under the table: Kendall's tau between the ranking by mean AUC on real frames and on simulated ones, with a
+95 % percentile bootstrap interval that resamples the sequences of each set independently (2000 resamples).
+With five trackers tau moves in steps of 0.2, so read the interval, not the point.
+
+Writes ``OUT.md`` (the table) and ``OUT.json`` (every per-sequence figure) when ``--out`` is given.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+from scipy.stats import kendalltau
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+STRESS_SCENES = ("vibration", "orbit_viewpoint", "occlusion", "fast_motion", "scale_change", "night_low_light")
+BOOTSTRAP_RESAMPLES = 2000
+
+
+def score_folder(root: str | Path, trackers: list[str]) -> dict[str, dict[str, dict[str, float]]]:
+    """P, AUC and fps of each tracker on each sequence of a UAV123-layout folder.
+
+    Returns
+    -------
+    dict
+        ``scores[tracker][sequence] = {"precision", "auc", "fps"}``.
+    """
+    from tracker.benchmark import load_dataset, score_sequence
+    from tracker.benchmark.runner import first_valid_box, run_tracker
+    from tracker.registry import create_tracker
+
+    scores: dict[str, dict[str, dict[str, float]]] = {t: {} for t in trackers}
+    for seq in load_dataset(root):
+        frames = seq.load_frames()
+        start = first_valid_box(seq.ground_truth)
+        for name in trackers:
+            run = run_tracker(create_tracker(name), frames[start:], seq.ground_truth[start])
+            sc = score_sequence(run.boxes, seq.ground_truth[start:])
+            scores[name][seq.name] = {"precision": float(sc.precision), "auc": float(sc.auc), "fps": run.fps}
+            print(f"  {name:>11s} {seq.name:>16s}  P {sc.precision:.3f}  AUC {sc.auc:.3f}  {run.fps:7.1f} fps",
+                  flush=True)
+    return scores
+
+
+def export_stress_scenes(out: Path, frames: int) -> None:
+    """Write each stress scene, oracle-steered, into one UAV123-layout folder with ``uavtrack export``."""
+    for scene in STRESS_SCENES:
+        if (out / "data_seq" / scene).is_dir():
+            print(f"  export {scene}: already in {out}, kept", flush=True)
+            continue
+        cmd = [sys.executable, "-m", "sim.cli", "export", scene, "--out", str(out), "--frames", str(frames)]
+        print("  " + " ".join(cmd[2:]), flush=True)
+        subprocess.run(cmd, check=True, cwd=ROOT)
+
+
+def kendall_tau_interval(real: np.ndarray, sim: np.ndarray, rng: np.random.Generator,
+                         n_resamples: int = BOOTSTRAP_RESAMPLES) -> tuple[float, float, float]:
+    """Kendall's tau between trackers' mean AUC on two sequence sets, with a bootstrap interval.
+
+    Parameters
+    ----------
+    real, sim : ndarray, shape (trackers, sequences)
+        AUC per tracker and sequence; the two sets may differ in sequence count.
+
+    Returns
+    -------
+    (tau, low, high)
+        Point estimate and the 2.5 / 97.5 percentiles over resamples of the sequences.
+    """
+    tau = float(kendalltau(real.mean(axis=1), sim.mean(axis=1)).statistic)
+    taus = np.empty(n_resamples)
+    for b in range(n_resamples):
+        r = real[:, rng.integers(0, real.shape[1], real.shape[1])].mean(axis=1)
+        s = sim[:, rng.integers(0, sim.shape[1], sim.shape[1])].mean(axis=1)
+        t = kendalltau(r, s).statistic
+        taus[b] = 0.0 if not np.isfinite(t) else t  # a resample with all-tied means carries no ordering
+    low, high = np.percentile(taus, [2.5, 97.5])
+    return tau, float(low), float(high)
+
+
+def study_columns(study: Path, trackers: list[str]) -> tuple[str, dict[str, tuple[float, float, int]]]:
+    """In-frame ratio and KM median time to first loss per tracker at a study's hardest level.
+
+    Returns
+    -------
+    (level, figures)
+        ``level`` names the parameter and value; ``figures[tracker] = (in_frame_mean, ttfl_median_s, runs)``.
+    """
+    from sim.experiments import report, stats
+
+    records = [json.loads(p.read_text()) for p in sorted((study / "runs").glob("*.json"))]
+    records = [r for r in records if r.get("params")]
+    params = sorted({k for r in records for k in r["params"]})
+    if not params:
+        raise SystemExit(f"leaderboard: {study}/runs holds no swept runs")
+    param = params[0]
+    hardest = max((r["params"][param] for r in records), key=stats.level_sort_key)
+    figures = {}
+    for name in trackers:
+        mine = [r for r in records if r.get("tracker") == name and r["params"].get(param) == hardest]
+        if not mine:
+            figures[name] = (math.nan, math.nan, 0)
+            continue
+        in_frame = [report.metric_of(r, "in_frame_ratio") for r in mine]
+        t, e = report.survival_inputs(mine)
+        km = stats.kaplan_meier(t, e)
+        figures[name] = (float(np.nanmean(in_frame)), km.median, len(mine))
+    return f"{param.split('.')[-1]} = {hardest}", figures
+
+
+def _mean_of(scores: dict[str, dict[str, float]], key: str) -> float:
+    return float(np.mean([v[key] for v in scores.values()])) if scores else math.nan
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--real", default=os.environ.get("UAVTRACK_UAV123"))
+    parser.add_argument("--sim", help="UAV123-layout folder of exported stress scenes")
+    parser.add_argument("--export-sim", metavar="DIR", help="export the stress scenes into DIR first, then use it")
+    parser.add_argument("--frames", type=int, default=300, help="frames per exported scene (default 300)")
+    parser.add_argument("--studies", default="docs/studies/vibration,docs/studies/viewpoint")
+    parser.add_argument("--trackers", default="cpcf,cpcf_paper,srdcf,nanotrack,mil")
+    parser.add_argument("--out", help="write OUT.md and OUT.json")
+    args = parser.parse_args()
+    if not args.real:
+        print("leaderboard: pass --real or set UAVTRACK_UAV123", file=sys.stderr)
+        return 2
+    trackers = args.trackers.split(",")
+    sim_dir = args.sim
+    if args.export_sim:
+        export_stress_scenes(Path(args.export_sim), args.frames)
+        sim_dir = args.export_sim
+    if not sim_dir:
+        print("leaderboard: pass --sim DIR or --export-sim DIR", file=sys.stderr)
+        return 2
+
+    print(f"real frames: {args.real}", flush=True)
+    real = score_folder(args.real, trackers)
+    print(f"simulated frames: {sim_dir}", flush=True)
+    sim = score_folder(sim_dir, trackers)
+    studies = [Path(s) for s in args.studies.split(",") if s and (Path(s) / "runs").is_dir()]
+    study_figs = {s.name: study_columns(s, trackers) for s in studies}
+
+    header = ["tracker", "real P", "real AUC", "fps (median)", "sim P", "sim AUC"]
+    for name, (level, _) in study_figs.items():
+        header += [f"{name} in-frame ({level})", f"{name} median time to first loss, s"]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for t in trackers:
+        fps = float(np.median([v["fps"] for v in real[t].values()]))
+        cells = [f"`{t}`", f"{_mean_of(real[t], 'precision'):.3f}", f"{_mean_of(real[t], 'auc'):.3f}", f"{fps:.0f}",
+                 f"{_mean_of(sim[t], 'precision'):.3f}", f"{_mean_of(sim[t], 'auc'):.3f}"]
+        for _, (_, figs) in study_figs.items():
+            in_frame, ttfl, n = figs[t]
+            cells += [f"{in_frame:.3f} (n={n})" if n else "-",
+                      ("not reached" if not math.isfinite(ttfl) else f"{ttfl:.1f}") if n else "-"]
+        lines.append("| " + " | ".join(cells) + " |")
+
+    real_seqs = sorted(next(iter(real.values())))
+    sim_seqs = sorted(next(iter(sim.values())))
+    real_auc = np.array([[real[t][s]["auc"] for s in real_seqs] for t in trackers])
+    sim_auc = np.array([[sim[t][s]["auc"] for s in sim_seqs] for t in trackers])
+    tau, low, high = kendall_tau_interval(real_auc, sim_auc, np.random.default_rng(20201025))
+    lines += ["", f"Kendall's tau between the AUC rankings on real ({len(real_seqs)} sequences) and simulated "
+                  f"({len(sim_seqs)} sequences) frames: **{tau:+.2f}** (95 % bootstrap interval over sequences "
+                  f"{low:+.2f} to {high:+.2f})."]
+    table = "\n".join(lines)
+    print("\n" + table)
+    if args.out:
+        out = Path(args.out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.with_suffix(".md").write_text(table + "\n")
+        out.with_suffix(".json").write_text(json.dumps(
+            {"real": real, "sim": sim, "kendall_tau": {"tau": tau, "low": low, "high": high},
+             "studies": {k: {"level": lv, "figures": {t: list(f) for t, f in figs.items()}}
+                         for k, (lv, figs) in study_figs.items()}}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

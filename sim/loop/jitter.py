@@ -34,10 +34,13 @@ class JitterMeter:
         self.dt, self.segment = dt, segment
         self._sos = signal.butter(4, cutoff_hz, btype="highpass", fs=1.0 / dt, output="sos")
         self._zi = None
-        self._buf = np.empty((segment, 3))
+        # rotations of the current segment, behind the last one of the previous segment (row 0)
+        self._rots = np.empty((segment + 1, 3, 3))
+        self._rots[0] = np.eye(3)
+        self._started = False  # a previous rotation sits in row 0
         self._n = 0
-        self._prev: np.ndarray | None = None
         self._angle = np.zeros(3)
+        self._steps = np.empty((segment + 1, 3))  # row 0: the running angle, then each sample's increment
         self._skip = int(round(settle_s / dt))
         self._seen = 0
         self._sq, self._count = 0.0, 0
@@ -48,14 +51,38 @@ class JitterMeter:
 
     def add(self, cam_rot: np.ndarray) -> None:
         """One camera-to-world rotation (3, 3)."""
-        if self._prev is not None:
-            self._angle += np.degrees(small_rotation(self._prev.T @ cam_rot))
-        self._prev = np.array(cam_rot, float)
-        self._buf[self._n] = self._angle
-        self._n += 1
-        if self._n == self.segment:
-            self._fold(self._buf)
-            self._n = 0
+        self.add_block(np.asarray(cam_rot, float)[None])
+
+    def add_block(self, cam_rots: np.ndarray) -> None:
+        """Consecutive camera-to-world rotations (n, 3, 3), oldest first (copied: the caller may reuse the array)."""
+        done = 0
+        while done < len(cam_rots):
+            take = min(len(cam_rots) - done, self.segment - self._n)
+            self._rots[1 + self._n:1 + self._n + take] = cam_rots[done:done + take]
+            self._n += take
+            done += take
+            if self._n == self.segment:
+                self._fold(self._path(self._n))
+                self._n = 0
+
+    def _path(self, n: int) -> np.ndarray:
+        """The angle path (n, 3), deg, of the ``n`` buffered rotations; moves the last one to row 0.
+
+        Each increment is the small rotation from one sample to the next in
+        the camera frame (``prev.T @ cur``), summed in order onto the running
+        angle (the first sample of a run adds nothing).
+        """
+        rots, steps = self._rots[:n + 1], self._steps[:n + 1]
+        steps[0] = self._angle
+        rel = np.matmul(rots[:-1].transpose(0, 2, 1), rots[1:])
+        steps[1:] = np.degrees(small_rotation(rel))
+        if not self._started:
+            steps[1] = 0.0
+            self._started = True
+        path = np.cumsum(steps, axis=0)[1:]
+        self._angle = path[-1].copy()
+        self._rots[0] = rots[n]
+        return path
 
     def _fold(self, path: np.ndarray) -> None:
         if self._zi is None:  # start the filter at rest on the first sample
@@ -75,7 +102,7 @@ class JitterMeter:
     def result(self) -> tuple[float | None, float | None]:
         """(RMS jitter in deg, dominant frequency in Hz), or (None, None) with too few samples."""
         if self._n >= 64:
-            self._fold(self._buf[: self._n].copy())
+            self._fold(self._path(self._n))
             self._n = 0
         if self._count == 0:
             return None, None

@@ -149,6 +149,7 @@ class ClosedLoop:
         self.stack = FlightStack(cfg.flight, platform_of(w, self.K), airspace_of(w), cfg.target.kind, options.tracker)
         self._family = tracker_family(options.tracker)
         self.jitter = JitterMeter(w.dt) if w.vibration.active else None
+        self._camera_rots = np.empty((cfg.rates.physics_hz // cfg.rates.control_hz, 3, 3))  # one control step's
         self.stop_requested = False  # set from a signal handler: the run ends cleanly at the next frame boundary
         self.record: RunRecord | None = None
 
@@ -237,11 +238,19 @@ class ClosedLoop:
                                            cam_pos=ex.state.cam_pos, cam_rot=ex.state.cam_rot))
 
     def _fly(self, ex: _Exposure) -> None:
-        """The control steps and physics of frame ``ex.k``'s interval."""
+        """The control steps and physics of frame ``ex.k``'s interval.
+
+        The target and the distractors move only at the control step that
+        ends the interval (unless sub-exposures render in between): their
+        geoms are all visual (``contype = 0``), so their poses never enter
+        the dynamics, and they are read only by the next exposure's render
+        and truth, which see the same poses as when they moved every step.
+        """
         w, stack, cfg = self.world, self.stack, self.cfg
         dt_ctrl = 1.0 / cfg.rates.control_hz
         phys_per_ctrl = cfg.rates.physics_hz // cfg.rates.control_hz
-        hook = self._on_physics_step if (self.jitter is not None or self.capture.needs_physics_steps) else None
+        hook = self.capture.on_physics_step if self.capture.needs_physics_steps else None
+        cams = self._camera_rots if self.jitter is not None else None
         for c in range(self._cpf):
             step = ex.k * self._cpf + c
             tc = time.perf_counter()
@@ -256,8 +265,16 @@ class ClosedLoop:
             w.set_gimbal_rates(*cmd.gimbal_rates)
             tp = time.perf_counter()
             ex.control_s += tp - tc
-            w.update_kinematics((step + 1) * dt_ctrl)
-            w.step(phys_per_ctrl, on_step=hook)
+            if c == self._cpf - 1 or hook is not None:
+                w.update_kinematics((step + 1) * dt_ctrl)
+            try:
+                w.step(phys_per_ctrl, on_step=hook, camera_out=cams)
+            except SimulationDiverged:  # raised after all its steps: their samples still reach the meter
+                if cams is not None:
+                    self.jitter.add_block(cams)
+                raise
+            if cams is not None:
+                self.jitter.add_block(cams)
             self.record.physics_seconds += time.perf_counter() - tp
 
     def _finish(self, ex: _Exposure, image: np.ndarray | None) -> None:
@@ -313,12 +330,6 @@ class ClosedLoop:
         cam_pos, cam_rot = w.camera_pose()
         return VehicleState(t=t, position=w.uav_position(), velocity=w.uav_velocity(), rotation=w.uav_rotation(),
                             body_rates=w.uav_body_rates(), gimbal=w.gimbal_angles(), cam_pos=cam_pos, cam_rot=cam_rot)
-
-    def _on_physics_step(self, t: float) -> None:
-        if self.jitter is not None:
-            self.jitter.add(self.world.data.cam_xmat[self.world.camera_id].reshape(3, 3))
-        if self.capture.needs_physics_steps:
-            self.capture.on_physics_step(t)
 
 
 def write_summary(rec: RunRecord, out_dir: Path) -> dict:

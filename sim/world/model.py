@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from scenes.config import SceneConfig
 
@@ -33,6 +34,58 @@ class RotorGeometry:
     hover_thrust: float  # per rotor for the whole vehicle's weight, N
 
 
+
+
+@njit(cache=True)
+def _airframe_wrench(qvel: np.ndarray, subtree_com: np.ndarray, xipos: np.ndarray, air: np.ndarray, extra: np.ndarray,
+                     has_extra: bool, neg_drag: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover - compiled
+    """Drag on the vehicle relative to the air (plus ``extra``) into ``out[0:3]``, N, and its moment into ``out[3:6]``, N m.
+
+    ``xfrc_applied`` acts at the airframe's COM (``xipos``); the moment
+    moves the force to the whole vehicle's COM (``subtree_com``, gimbal
+    included). The operations are those of ``-drag * (v - air) (+ extra)``
+    and ``numpy.cross(com - xipos, force)``, in their order.
+    """
+    f0 = neg_drag[0] * (qvel[0] - air[0])
+    f1 = neg_drag[1] * (qvel[1] - air[1])
+    f2 = neg_drag[2] * (qvel[2] - air[2])
+    if has_extra:
+        f0 = f0 + extra[0]
+        f1 = f1 + extra[1]
+        f2 = f2 + extra[2]
+    l0 = subtree_com[0] - xipos[0]
+    l1 = subtree_com[1] - xipos[1]
+    l2 = subtree_com[2] - xipos[2]
+    out[0], out[1], out[2] = f0, f1, f2
+    out[3] = l1 * f2 - l2 * f1
+    out[4] = l2 * f0 - l0 * f2
+    out[5] = l0 * f1 - l1 * f0
+
+
+class _StepBuffers:
+    """Views into ``MjData`` and scratch arrays that :meth:`World.step` reuses every physics step.
+
+    The views stay valid for the life of the ``MjData`` (``mj_resetData``
+    keeps its buffers).
+    """
+
+    def __init__(self, world: "World", max_steps: int) -> None:
+        d, b = world.data, world.uav_body
+        self.qvel = d.qvel  # (nv,) world linear velocity first
+        self.subtree_com = d.subtree_com[b]  # (3,) whole vehicle's COM, m
+        self.xipos = d.xipos[b]  # (3,) airframe COM, m
+        self.xmat = d.xmat[b].reshape(3, 3)  # body-to-world rotation
+        self.xfrc = d.xfrc_applied[b]  # (6,) world force N, torque N m
+        self.act = d.act  # rotor thrusts at motor_act, N
+        self.cam_xmat = d.cam_xmat[world.camera_id].reshape(3, 3)
+        self.neg_drag = -np.asarray(world.cfg.vehicle.drag_ns_per_m, float)  # (3,) N s/m
+        self.no_force = np.zeros(3)
+        self.air = np.empty((max_steps, 3))  # wind per step, m/s
+        self.still = np.zeros((max_steps, 3))
+        self.body_wrench = np.empty((2, 3))  # vibration force N and torque N m, body frame
+        self.body_force, self.body_torque = self.body_wrench  # row views
+        self.rotated = np.empty(6)  # the same in the world frame
+        self.world_force, self.world_torque = self.rotated[:3], self.rotated[3:]
 
 
 def _distance_table(path: PathTrajectory, duration_s: float, dt: float = 0.2) -> np.ndarray:
@@ -101,7 +154,6 @@ class World:
             yaw_moment=np.array(ROTOR_YAW_SIGN) * cfg.vehicle.yaw_moment_per_thrust_m,
             max_thrust=max_thrust, hover_thrust=self.mass * GRAVITY / 4)
         self.servo_rate_limit = float(m.actuator_ctrlrange[self.servo_ids[0], 1])
-        self._drag = np.asarray(cfg.vehicle.drag_ns_per_m, float)
         self.dt = float(m.opt.timestep)
 
         self.traffic = [(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n),
@@ -126,6 +178,7 @@ class World:
         self.wind = Wind(cfg.disturbances, wind_rng)
         self.camera_rotations: list[np.ndarray] = []  # camera orientation after every physics step
         self.record_camera = False
+        self._io = _StepBuffers(self, cfg.rates.physics_hz // cfg.rates.control_hz)
         self.reset()
 
     # -------------------------------------------------------------- state
@@ -244,40 +297,58 @@ class World:
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_camlight(self.model, self.data)
 
-    def step(self, n: int, external_force: np.ndarray | None = None, on_step=None) -> None:
+    def step(self, n: int, external_force: np.ndarray | None = None, on_step=None,
+             camera_out: np.ndarray | None = None) -> None:
         """Advance ``n`` physics steps with drag relative to the wind, rotor vibration and an optional extra world force.
 
-        ``on_step(time)`` is called after each step (sub-exposure rendering).
+        Parameters
+        ----------
+        n : int
+            Physics steps.
+        external_force : ndarray, shape (3,), optional
+            Extra world-frame force on the vehicle, N, held over the ``n`` steps.
+        on_step : callable, optional
+            ``on_step(time)`` after each step (sub-exposure rendering).
+        camera_out : ndarray, shape (>= n, 3, 3), optional
+            Receives the camera-to-world rotation after each step (the jitter meter's samples).
 
         Raises
         ------
         SimulationDiverged
             On a NaN state, a crash into the ground or MuJoCo instability warnings.
+
+        Notes
+        -----
+        The wrench is evaluated every step, as before, from preallocated
+        views of ``MjData`` (no per-step arrays): a compiled kernel for the
+        drag, its lever and the rotor imbalance, and numpy's ``matmul``
+        (the same BLAS call as before) to rotate the body-frame vibration
+        into the world. The state after each step is bit-identical to the
+        array formulas this replaced.
         """
-        d, m = self.data, self.model
-        b = self.uav_body
-        vib, wind = self.vibration, self.wind
-        for _ in range(n):
-            air = wind.step(self.dt) if wind.active else 0.0
-            force = -self._drag * (d.qvel[0:3] - air)
-            if external_force is not None:
-                force = force + external_force
-            # xfrc_applied acts at the airframe's COM; move it to the whole vehicle's COM (gimbal included)
-            lever = d.subtree_com[b] - d.xipos[b]
-            torque = np.cross(lever, force)
+        m, d = self.model, self.data
+        vib, io = self.vibration, self._io
+        if self.wind.active:
+            air = self.wind.fill(self.dt, io.air[:n] if n <= len(io.air) else np.empty((n, 3)))
+        else:
+            air = io.still[:n] if n <= len(io.still) else np.zeros((n, 3))
+        extra = io.no_force if external_force is None else np.asarray(external_force, float)
+        has_extra = external_force is not None
+        for i in range(n):
+            _airframe_wrench(io.qvel, io.subtree_com, io.xipos, air[i], extra, has_extra, io.neg_drag, io.xfrc)
             if vib.active:
-                f_body, t_body = vib.body_wrench(d.act[self.motor_act], self.dt)
-                rot = d.xmat[b].reshape(3, 3)
-                force = force + rot @ f_body
-                torque = torque + rot @ t_body
-            d.xfrc_applied[b, 0:3] = force
-            d.xfrc_applied[b, 3:6] = torque
+                vib.wrench_into(io.act, self.motor_act, self.dt, io.body_wrench)
+                np.matmul(io.xmat, io.body_force, out=io.world_force)
+                np.matmul(io.xmat, io.body_torque, out=io.world_torque)
+                io.xfrc += io.rotated
             mujoco.mj_step(m, d)
+            if camera_out is not None:
+                camera_out[i] = io.cam_xmat
             if self.record_camera:
-                self.camera_rotations.append(d.cam_xmat[self.camera_id].reshape(3, 3).copy())
+                self.camera_rotations.append(io.cam_xmat.copy())
             if on_step is not None:
                 on_step(d.time)
-        if not np.all(np.isfinite(d.qpos)) or not np.all(np.isfinite(d.qvel)):
+        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
             raise SimulationDiverged(f"NaN state at t={d.time:.3f}")
         if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
             raise SimulationDiverged(f"MuJoCo instability (bad qacc) at t={d.time:.3f}")

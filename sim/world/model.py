@@ -96,10 +96,6 @@ def _distance_table(path: PathTrajectory, duration_s: float, dt: float = 0.2) ->
     return np.vstack([ts, dist, speed])
 
 
-def _yaw_quat(yaw: float) -> np.ndarray:
-    return np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
-
-
 class World:
     """A built scene: model, data and the kinematics of everything that moves.
 
@@ -167,7 +163,9 @@ class World:
                           random_walk_trajectory(self.town, rng, float(rng.uniform(0.9, 1.6)), 0.8, cfg.duration_s,
                                                  lane_offset=self.town.road_width / 2 + 1.0))
                          for n, rng in zip(self.composition.distractor_people, walker_rngs)]
-        self._traffic_mocap = [int(m.body_mocapid[b]) for b, _ in self.traffic]
+        # (mocap id, path) of everything that moves kinematically, target first
+        self._mocap_paths = [(self.target_mocap, self.target_path),
+                             *((int(m.body_mocapid[b]), path) for b, path in self.traffic)]
         self._init_animation()
         self._base_sun = m.light_diffuse[0].copy()
         from .disturbances import RotorVibration, Wind
@@ -202,20 +200,23 @@ class World:
         paths = {"target": self.target_path, **{mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b): p
                                                  for b, p in self.traffic}}
         # rest offsets: a geom's compiled pose is its joint position plus its mesh's recentring offset
-        self._limbs = []  # (geom, joint (3,), mesh offset (3,), mesh quat (4,), part name, distance table)
+        self._walkers = []  # per walking mover: (distance table, its limbs)
         self._props = []  # (geom, hub (3,), mesh offset, mesh quat, spin sign)
         for mv in self.composition.movers:
-            table = _distance_table(paths[mv.body], self.cfg.duration_s) if mv.limbs else None
-            for geom, joint in mv.limbs:
-                g = gid(geom)
-                mesh = int(m.geom_dataid[g])
-                self._limbs.append((g, np.array(joint), m.mesh_pos[mesh].copy(), m.mesh_quat[mesh].copy(),
-                                    geom[len(mv.body) + 1:], table))
+            if mv.limbs:
+                limbs = []  # (geom pos view (3,), geom quat view (4,), joint (3,), mesh offset (3,), mesh quat (4,), part)
+                for geom, joint in mv.limbs:
+                    g = gid(geom)
+                    mesh = int(m.geom_dataid[g])
+                    limbs.append((m.geom_pos[g], m.geom_quat[g], np.array(joint, float), m.mesh_pos[mesh].copy(),
+                                  m.mesh_quat[mesh].copy(), geom[len(mv.body) + 1:]))
+                self._walkers.append((_distance_table(paths[mv.body], self.cfg.duration_s), limbs))
             for k, (geom, hub) in enumerate(mv.props):
                 g = gid(geom)
                 mesh = int(m.geom_dataid[g])
                 self._props.append((g, np.array(hub), m.mesh_pos[mesh].copy(), m.mesh_quat[mesh].copy(),
                                     1.0 if k % 2 == 0 else -1.0))
+        self._rot, self._quat, self._offset = np.empty((3, 3)), np.empty(4), np.empty(3)  # scratch
         self._shadow_offset = np.zeros(2)
         self._shadows = []  # (shadow mocap id, mover mocap id, shadow geom, mesh ids per bin)
         if self.cfg.environment.shadows == "baked":
@@ -231,23 +232,25 @@ class World:
     def _animate(self, t: float) -> None:
         """Walk cycles, spinning propellers and shadows for the movers' poses at ``t``."""
         m, d = self.model, self.data
-        rot = np.empty(9)
-        q = np.empty(4)
-        for g, joint, off, mquat, part, table in self._limbs:
+        rot, q, off_now = self._rot, self._quat, self._offset
+        rot9 = rot.reshape(9)
+        qy = np.zeros(4)
+        for table, limbs in self._walkers:  # one gait phase per walker, shared by its limbs
             phase = 2 * np.pi * np.interp(t, table[0], table[1]) / models.STRIDE_M
             speed = float(np.interp(t, table[0], table[2]))
-            angle = models.walk_angles(phase, speed)[part]
-            c, s = math.cos(angle / 2), math.sin(angle / 2)
-            qy = np.array([c, 0.0, -s, 0.0])  # a forward swing (toes ahead) is a negative pitch about +y
-            mujoco.mju_quat2Mat(rot, qy)
-            m.geom_pos[g] = joint + rot.reshape(3, 3) @ off
-            mujoco.mju_mulQuat(q, qy, mquat)
-            m.geom_quat[g] = q
+            angles = models.walk_angles(phase, speed)
+            for geom_pos, geom_quat, joint, off, mquat, part in limbs:
+                angle = angles[part]
+                # a forward swing (toes ahead) is a negative pitch about +y
+                qy[0], qy[2] = math.cos(angle / 2), -math.sin(angle / 2)
+                mujoco.mju_quat2Mat(rot9, qy)
+                np.add(joint, np.matmul(rot, off, out=off_now), out=geom_pos)
+                mujoco.mju_mulQuat(geom_quat, qy, mquat)
         for g, hub, off, mquat, sign in self._props:
             spin = sign * 2 * np.pi * 95.0 * t + 0.7 * g  # about 5700 rpm
             qz = np.array([math.cos(spin / 2), 0.0, 0.0, math.sin(spin / 2)])
-            mujoco.mju_quat2Mat(rot, qz)
-            m.geom_pos[g] = hub + rot.reshape(3, 3) @ off
+            mujoco.mju_quat2Mat(rot9, qz)
+            m.geom_pos[g] = hub + rot @ off
             mujoco.mju_mulQuat(q, qz, mquat)
             m.geom_quat[g] = q
         for shadow_mid, mover_mid, g, meshes in self._shadows:
@@ -279,13 +282,12 @@ class World:
     def update_kinematics(self, t: float) -> None:
         """Move the target and distractors to time ``t`` and vary the light."""
         d = self.data
-        st = self.target_path.state(t)
-        d.mocap_pos[self.target_mocap] = st.position
-        d.mocap_quat[self.target_mocap] = _yaw_quat(st.yaw)
-        for mid, (_, path) in zip(self._traffic_mocap, self.traffic):
-            s = path.state(t)
-            d.mocap_pos[mid] = s.position
-            d.mocap_quat[mid] = _yaw_quat(s.yaw)
+        mocap_pos, mocap_quat = d.mocap_pos, d.mocap_quat
+        for mid, path in self._mocap_paths:
+            st = path.state(t)
+            mocap_pos[mid] = st.position
+            quat = mocap_quat[mid]
+            quat[0], quat[1], quat[2], quat[3] = math.cos(st.yaw / 2), 0.0, 0.0, math.sin(st.yaw / 2)  # yaw about z
         self._animate(t)
         env = self.cfg.environment
         if env.light_change_period_s > 0 and env.light_change_amplitude > 0:

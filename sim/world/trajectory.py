@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -94,8 +95,8 @@ class PathTrajectory:
 
     def _arc(self, t: float) -> tuple[float, float]:
         k = t / _TIME_STEP_S
-        i = int(np.clip(np.floor(k), 0, len(self._s_of_t) - 2))
-        f = float(np.clip(k - i, 0.0, 1.0)) if k < len(self._s_of_t) - 1 else 1.0
+        i = min(max(math.floor(k), 0), len(self._s_of_t) - 2)  # scalar clips: np.clip costs microseconds
+        f = min(max(k - i, 0.0), 1.0) if k < len(self._s_of_t) - 1 else 1.0
         s = (1 - f) * self._s_of_t[i] + f * self._s_of_t[i + 1]
         v = (self._s_of_t[i + 1] - self._s_of_t[i]) / _TIME_STEP_S
         return float(s), float(v)
@@ -107,7 +108,7 @@ class PathTrajectory:
             s = s % self.length
         elif s >= self.length:
             s, v = self.length, 0.0
-        i = int(np.clip(np.searchsorted(self._s, s, side="right") - 1, 0, len(self._s) - 2))
+        i = min(max(int(np.searchsorted(self._s, s, side="right")) - 1, 0), len(self._s) - 2)
         f = (s - self._s[i]) / max(self._s[i + 1] - self._s[i], 1e-12)
         pos = (1 - f) * self._curve[i] + f * self._curve[i + 1]
         yaw = float((1 - f) * self._yaw[i] + f * self._yaw[i + 1])

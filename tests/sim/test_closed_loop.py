@@ -215,3 +215,43 @@ def test_pipelined_and_serial_runs_are_bit_identical(tmp_path):
     assert summaries[True] == summaries[False]
     assert csvs[True] == csvs[False]
     assert len(csvs[True]) == 61
+
+
+def test_movers_updated_once_per_frame_give_the_same_run_as_every_control_step():
+    """The runner moves the target, traffic and walkers only before each exposure: their geoms are visual, so
+    moving them at every control step (as it once did) must change neither the flight nor a pixel."""
+    import hashlib
+
+    cfg = load_scene("chase_car", {"camera.width": 160, "camera.height": 120, "environment.texture_px": 256})
+    assert cfg.environment.shadows == "baked"
+
+    class Digest(_Rows):
+        def __init__(self):
+            super().__init__()
+            self.images = hashlib.sha256()
+
+        def on_frame(self, row, image, result):
+            super().on_frame(row, image, result)
+            self.images.update(image.tobytes())
+
+    untimed = lambda row: [np.asarray(getattr(row, k)).tobytes() for k in row.__dataclass_fields__  # noqa: E731
+                           if k not in ("render_s", "truth_s", "track_s", "control_s")]
+    runs = []
+    for every_step in (False, True):
+        obs = Digest()
+        loop = ClosedLoop(cfg, RunOptions(tracker="oracle", duration_s=1.0), observer=obs)
+        assert not np.any(loop.world.model.geom_contype) and loop.world._walkers  # nothing collides; people walk
+        if every_step:
+            world, step, moves = loop.world, loop.world.step, []
+
+            def step_after_moving(n, **kw):
+                moves.append(len(moves) + 1)
+                world.update_kinematics(moves[-1] * (1.0 / cfg.rates.control_hz))
+                return step(n, **kw)
+
+            world.step = step_after_moving
+        rec = loop.run()
+        assert rec.error is None and rec.n == 30
+        runs.append(([untimed(r) for r in obs.rows], obs.images.hexdigest(), loop.world.data.qpos.tobytes()))
+    assert len(moves) == 30 * cfg.rates.control_hz // cfg.rates.camera_hz
+    assert runs[0] == runs[1]

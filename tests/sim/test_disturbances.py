@@ -1,5 +1,7 @@
+import itertools
 import math
 
+import cv2
 import numpy as np
 import pytest
 
@@ -24,6 +26,51 @@ def test_imbalance_force_scales_with_rotor_speed_squared():
         peak.append(max(forces))
     assert abs(peak[0] - 10e-6 * omega**2) / (10e-6 * omega**2) < 0.01
     assert abs(peak[1] / peak[0] - 4.0) < 0.05
+
+
+def _array_body_wrench(vib, phase, thrusts, dt):
+    """The rotor wrench as the array formula it was written as (the compiled kernel must match it bit for bit)."""
+    omega = vib.omega_hover * np.sqrt(np.maximum(thrusts, 0.0) / vib.hover_thrust)
+    phase = (phase + vib.spin * omega * dt) % (2 * math.pi)
+    ang = np.arange(1, len(vib.harmonics) + 1, dtype=float)[None, :] * phase[:, None]
+    mag = vib.imbalance * omega[:, None] ** 2 * vib.harmonics[None, :]
+    f = np.zeros((4, 3))
+    f[:, 0] = (mag * np.cos(ang)).sum(axis=1)
+    f[:, 1] = (mag * np.sin(ang)).sum(axis=1)
+    return phase, f.sum(axis=0), np.cross(vib.r, f).sum(axis=0)
+
+
+@pytest.mark.parametrize("harmonics", [(1.0,), (1.0, 0.35), (1.0, 0.35, 0.2, 0.1)])
+def test_rotor_kernel_is_bit_identical_to_the_array_formula(harmonics):
+    cfg = DisturbanceConfig(imbalance_gmm=300.0, harmonics=harmonics)
+    rng = np.random.default_rng(4)
+    vib = RotorVibration(cfg, rng.uniform(-0.2, 0.2, (4, 2)), np.array([1, -1, 1, -1]), 3.7, rng)
+    phase = vib.phase.copy()
+    act = np.zeros(9)
+    idx = np.array([2, 3, 5, 8])  # the thrusts sit at scattered activation addresses
+    out = np.empty((2, 3))
+    for k in range(500):
+        thrusts = rng.uniform(-0.5, 9.0, 4)  # negative thrust spins nothing
+        act[idx] = thrusts
+        phase, force, torque = _array_body_wrench(vib, phase, thrusts, 1 / 1200)
+        vib.wrench_into(act, idx, 1 / 1200, out)
+        assert np.array_equal(vib.phase, phase) and np.array_equal(out[0], force) and np.array_equal(out[1], torque), k
+
+
+def test_wind_blocks_repeat_the_per_step_gusts_bit_for_bit():
+    cfg = DisturbanceConfig(wind_mps=(1.5, -0.5, 0.0), gust_std_mps=2.0, gust_tau_s=0.5)
+    one, block = Wind(cfg, np.random.default_rng(9)), Wind(cfg, np.random.default_rng(9))
+    per_step = np.array([one.step(1 / 600) for _ in range(40)])
+    filled = np.concatenate([block.fill(1 / 600, np.empty((n, 3))) for n in (1, 5, 10, 24)])
+    assert np.array_equal(per_step, filled) and np.array_equal(one.gust, block.gust)
+    # the exact OU update of the original formula
+    rng, gust = np.random.default_rng(9), np.zeros(3)
+    a = math.exp(-(1 / 600) / 0.5)
+    for k in range(40):
+        gust = a * gust + 2.0 * math.sqrt(1 - a * a) * rng.standard_normal(3)
+        assert np.array_equal(per_step[k], cfg.wind_mps + gust)
+    calm = Wind(DisturbanceConfig(wind_mps=(3.0, 0.0, 0.0)), np.random.default_rng(0)).fill(0.01, np.empty((4, 3)))
+    assert np.array_equal(calm, np.tile([3.0, 0.0, 0.0], (4, 1)))
 
 
 def test_vibration_reaches_the_camera_at_the_rotor_frequency():
@@ -101,6 +148,55 @@ def test_jitter_meter_finds_the_rotor_band_and_ignores_slow_motion():
     for r in rots(0.0, 90.0, 5.0):
         slow.add(r)
     assert slow.result()[0] < 0.01
+
+
+class _ReferenceJitter(JitterMeter):
+    """The meter as first written: one sample at a time, the angle path accumulated in Python."""
+
+    def __init__(self, dt):
+        super().__init__(dt)
+        self._prev, self._path_buf, self._m = None, np.empty((self.segment, 3)), 0
+
+    def add(self, cam_rot):
+        from sim.sensors.degradation import small_rotation
+
+        if self._prev is not None:
+            self._angle += np.degrees(small_rotation(self._prev.T @ cam_rot))
+        self._prev = np.array(cam_rot, float)
+        self._path_buf[self._m] = self._angle
+        self._m += 1
+        if self._m == self.segment:
+            self._fold(self._path_buf)
+            self._m = 0
+
+    def result(self):
+        if self._m >= 64:
+            self._fold(self._path_buf[: self._m].copy())
+            self._m = 0
+        self._n = 0
+        return super().result()
+
+
+@pytest.mark.parametrize("n_samples", [5000, 4096, 40])  # a partial last segment; whole segments; too few
+def test_jitter_blocks_give_the_per_sample_result_bit_for_bit(n_samples):
+    rng = np.random.default_rng(3)
+    rots = np.empty((n_samples, 3, 3))
+    for i in range(n_samples):  # a camera shaking about all three axes around a slow turn
+        a = 0.01 * rng.standard_normal(3) + np.array([0.0, 0.0, 1e-3 * i])
+        rots[i] = cv2.Rodrigues(a)[0]
+    ref, single, blocks = _ReferenceJitter(1 / 1200), JitterMeter(1 / 1200), JitterMeter(1 / 1200)
+    for r in rots:
+        ref.add(r)
+        single.add(r)
+    k = 0
+    for n in itertools.cycle((10, 7, 1, 33)):  # blocks that straddle the segment boundary
+        blocks.add_block(rots[k:k + n])
+        k += n
+        if k >= n_samples:
+            break
+    expect = ref.result()
+    assert single.result() == expect and blocks.result() == expect
+    assert (expect[0] is None) == (n_samples < 64)
 
 
 def _row(k, uav, target, truth_box):

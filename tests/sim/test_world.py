@@ -64,6 +64,62 @@ def test_gimbal_rate_limit(world):
     assert rate <= world.servo_rate_limit * 1.001 and rate > 0.5 * world.servo_rate_limit
 
 
+def _reference_step(world, n, external_force, cams):
+    """``World.step`` as first written, with per-step arrays (the compiled path must match it bit for bit)."""
+    from .test_disturbances import _array_body_wrench
+
+    d, b, vib = world.data, world.uav_body, world.vibration
+    drag = np.asarray(world.cfg.vehicle.drag_ns_per_m, float)
+    for _ in range(n):
+        air = world.wind.step(world.dt) if world.wind.active else 0.0
+        force = -drag * (d.qvel[0:3] - air)
+        if external_force is not None:
+            force = force + external_force
+        torque = np.cross(d.subtree_com[b] - d.xipos[b], force)
+        if vib.active:
+            vib.phase, f_body, t_body = _array_body_wrench(vib, vib.phase, d.act[world.motor_act], world.dt)
+            rot = d.xmat[b].reshape(3, 3)
+            force = force + rot @ f_body
+            torque = torque + rot @ t_body
+        d.xfrc_applied[b, 0:3] = force
+        d.xfrc_applied[b, 3:6] = torque
+        mujoco.mj_step(world.model, d)
+        cams.append(d.cam_xmat[world.camera_id].reshape(3, 3).copy())
+
+
+def test_step_is_bit_identical_to_the_array_formulas():
+    import copy
+
+    cfg = load_scene("vibration", {"environment.texture_px": 256, "camera.width": 160, "camera.height": 120,
+                                   "disturbances.wind_mps": [2.0, -1.0, 0.0], "disturbances.gust_std_mps": 1.5})
+    world = World(cfg)
+    world.data.qvel[0:3] = [1.0, -0.5, 0.3]
+    mujoco.mj_forward(world.model, world.data)
+    start = mujoco.MjData(world.model)
+    mujoco.mj_copyData(start, world.model, world.data)
+    phase, gust, rng = world.vibration.phase.copy(), world.wind.gust.copy(), copy.deepcopy(world.wind.rng)
+    n = cfg.rates.physics_hz // cfg.rates.control_hz
+    plan = [(world.rotors.hover_thrust * (1 + 0.3 * np.sin([k, k + 1, k + 2, k + 3])),
+             np.array([0.4, 0.0, -0.2]) if k % 3 == 0 else None) for k in range(12)]
+    runs = []
+    for compiled in (False, True):
+        mujoco.mj_copyData(world.data, world.model, start)
+        world.vibration.phase, world.wind.gust, world.wind.rng = phase.copy(), gust.copy(), copy.deepcopy(rng)
+        cams, block = [], np.empty((n, 3, 3))
+        for thrusts, force in plan:
+            world.set_motor_thrusts(thrusts)
+            if compiled:
+                world.step(n, external_force=force, camera_out=block)
+                cams.extend(block.copy())
+            else:
+                _reference_step(world, n, force, cams)
+        runs.append((world.data.qpos.copy(), world.data.qvel.copy(), world.data.act.copy(),
+                     world.data.xfrc_applied.copy(), np.array(cams), world.vibration.phase.copy()))
+    assert np.abs(runs[0][1][:3]).max() > 0.1  # it moved, and the vibration and gusts acted
+    for ref, new in zip(*runs):
+        assert np.array_equal(ref, new)
+
+
 def test_intrinsics_from_fov():
     K = Intrinsics.from_fov(640, 480, 65.0)
     assert np.isclose(2 * np.degrees(np.arctan(320 / K.fx)), 65.0)

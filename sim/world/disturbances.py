@@ -94,6 +94,12 @@ class RotorVibration:
     def active(self) -> bool:
         return self.imbalance > 0
 
+    @staticmethod
+    def warm_up() -> None:
+        """Load (or compile) the compiled kernel on scratch values, so that the first physics step does not."""
+        _rotor_wrench(np.zeros(4), np.arange(4), np.zeros(4), np.zeros(4), 1.0, 1.0, 0.0, np.ones(1), np.zeros((4, 3)),
+                      1e-3, np.empty((2, 3)))
+
     def rotor_speeds(self, thrusts: np.ndarray) -> np.ndarray:
         """Rotor angular speeds (4,), rad/s."""
         return self.omega_hover * np.sqrt(np.maximum(thrusts, 0.0) / self.hover_thrust)
@@ -126,6 +132,11 @@ class Wind:
     @property
     def active(self) -> bool:
         return bool(np.any(self.mean != 0) or self.std > 0)
+
+    @staticmethod
+    def warm_up() -> None:
+        """Load (or compile) the compiled gust kernel on scratch values, so that the first physics step does not."""
+        _gusts(np.zeros(3), 0.5, 0.1, np.zeros((1, 3)), np.zeros(3), np.empty((1, 3)))
 
     def fill(self, dt: float, out: np.ndarray) -> np.ndarray:
         """Advance the gusts by ``len(out)`` steps of ``dt`` and write the wind velocity after each into ``out`` (n, 3).

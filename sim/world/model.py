@@ -86,6 +86,12 @@ class _StepBuffers:
         self.body_force, self.body_torque = self.body_wrench  # row views
         self.rotated = np.empty(6)  # the same in the world frame
         self.world_force, self.world_torque = self.rotated[:3], self.rotated[3:]
+        # load (or compile) the kernels now, inside World(cfg), which runs while a tracker child warms up,
+        # rather than at the first step
+        scratch = np.zeros(6)
+        _airframe_wrench(scratch, scratch, scratch, scratch, scratch, False, scratch, scratch)
+        world.vibration.warm_up()
+        world.wind.warm_up()
 
 
 def _distance_table(path: PathTrajectory, duration_s: float, dt: float = 0.2) -> np.ndarray:

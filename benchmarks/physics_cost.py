@@ -4,8 +4,9 @@ Usage: python benchmarks/physics_cost.py [--ref PATH] [--scenes vibration,chase_
 
 Each measurement is a fresh process that flies one scene closed-loop with
 the oracle tracker (a 160x120 camera and 256 px textures keep the render
-out of the way; the physics is the scene's) and times, per frame, in CPU seconds of the loop's thread (``time.thread_time``,
-so that the other load of a shared machine does not count):
+out of the way; the physics is the scene's) and times, per frame, in CPU
+seconds of the loop's thread (``time.thread_time``, so that the other load
+of a shared machine does not count):
 
 - ``physics``: what the run's ``physics_seconds`` counts, i.e. the kinematic
   update of the movers, ``World.step`` and the per-step camera samples for

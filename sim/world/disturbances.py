@@ -50,7 +50,7 @@ def _rotor_wrench(act: np.ndarray, act_idx: np.ndarray, phase: np.ndarray, spin:
 @njit(cache=True)
 def _gusts(gust: np.ndarray, decay: float, gain: float, normals: np.ndarray, mean: np.ndarray,
            out: np.ndarray) -> None:  # pragma: no cover - compiled
-    """Ornstein-Uhlenbeck recursion over the rows of ``normals`` (n, 3): ``gust`` advances in place, ``out`` (n, 3) = mean + gust."""
+    """OU steps over the rows of ``normals`` (n, 3): ``gust`` advances in place; ``out`` (n, 3) = mean + gust."""
     for k in range(normals.shape[0]):
         for i in range(3):
             gust[i] = decay * gust[i] + gain * normals[k, i]
@@ -105,7 +105,7 @@ class RotorVibration:
         return self.omega_hover * np.sqrt(np.maximum(thrusts, 0.0) / self.hover_thrust)
 
     def wrench_into(self, act: np.ndarray, act_idx: np.ndarray, dt: float, out: np.ndarray) -> None:
-        """Advance the rotor phases by ``dt`` and write (force, torque) in the body frame into ``out`` (2, 3), N and N m.
+        """Advance the rotor phases by ``dt``; write the body-frame force (N) and torque (N m) into ``out`` (2, 3).
 
         ``act[act_idx]`` are the four rotor thrusts, N (MuJoCo's actuator
         activations, read in place: no copy).
@@ -128,10 +128,7 @@ class Wind:
         self.tau = cfg.gust_tau_s
         self.rng = rng
         self.gust = np.zeros(3)
-
-    @property
-    def active(self) -> bool:
-        return bool(np.any(self.mean != 0) or self.std > 0)
+        self.active = bool(np.any(self.mean != 0) or self.std > 0)  # read every World.step: kept, not recomputed
 
     @staticmethod
     def warm_up() -> None:

@@ -34,12 +34,10 @@ class RotorGeometry:
     hover_thrust: float  # per rotor for the whole vehicle's weight, N
 
 
-
-
 @njit(cache=True)
 def _airframe_wrench(qvel: np.ndarray, subtree_com: np.ndarray, xipos: np.ndarray, air: np.ndarray, extra: np.ndarray,
                      has_extra: bool, neg_drag: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover - compiled
-    """Drag on the vehicle relative to the air (plus ``extra``) into ``out[0:3]``, N, and its moment into ``out[3:6]``, N m.
+    """Drag relative to the air (plus ``extra``) into ``out[0:3]``, N, and its moment into ``out[3:6]``, N m.
 
     ``xfrc_applied`` acts at the airframe's COM (``xipos``); the moment
     moves the force to the whole vehicle's COM (``subtree_com``, gimbal
@@ -62,6 +60,18 @@ def _airframe_wrench(qvel: np.ndarray, subtree_com: np.ndarray, xipos: np.ndarra
     out[5] = l0 * f1 - l1 * f0
 
 
+@njit(cache=True)
+def _all_finite(a: np.ndarray, b: np.ndarray) -> bool:  # pragma: no cover - compiled
+    """``numpy.isfinite(a).all() and numpy.isfinite(b).all()`` without the temporaries."""
+    for x in a:
+        if not np.isfinite(x):
+            return False
+    for x in b:
+        if not np.isfinite(x):
+            return False
+    return True
+
+
 class _StepBuffers:
     """Views into ``MjData`` and scratch arrays that :meth:`World.step` reuses every physics step.
 
@@ -71,7 +81,9 @@ class _StepBuffers:
 
     def __init__(self, world: "World", max_steps: int) -> None:
         d, b = world.data, world.uav_body
+        self.qpos = d.qpos  # (nq,) world position first
         self.qvel = d.qvel  # (nv,) world linear velocity first
+        self.bad_qacc = d.warning[mujoco.mjtWarning.mjWARN_BADQACC]  # a live view: .number counts the warnings
         self.subtree_com = d.subtree_com[b]  # (3,) whole vehicle's COM, m
         self.xipos = d.xipos[b]  # (3,) airframe COM, m
         self.xmat = d.xmat[b].reshape(3, 3)  # body-to-world rotation
@@ -90,6 +102,7 @@ class _StepBuffers:
         # rather than at the first step
         scratch = np.zeros(6)
         _airframe_wrench(scratch, scratch, scratch, scratch, scratch, False, scratch, scratch)
+        _all_finite(scratch, scratch)
         world.vibration.warm_up()
         world.wind.warm_up()
 
@@ -210,7 +223,8 @@ class World:
         self._props = []  # (geom, hub (3,), mesh offset, mesh quat, spin sign)
         for mv in self.composition.movers:
             if mv.limbs:
-                limbs = []  # (geom pos view (3,), geom quat view (4,), joint (3,), mesh offset (3,), mesh quat (4,), part)
+                # (geom pos view (3,), geom quat view (4,), joint (3,), mesh offset (3,), mesh quat (4,), part)
+                limbs = []
                 for geom, joint in mv.limbs:
                     g = gid(geom)
                     mesh = int(m.geom_dataid[g])
@@ -307,7 +321,7 @@ class World:
 
     def step(self, n: int, external_force: np.ndarray | None = None, on_step=None,
              camera_out: np.ndarray | None = None) -> None:
-        """Advance ``n`` physics steps with drag relative to the wind, rotor vibration and an optional extra world force.
+        """Advance ``n`` physics steps with drag relative to the wind, rotor vibration and an optional extra force.
 
         Parameters
         ----------
@@ -342,25 +356,27 @@ class World:
             air = io.still[:n] if n <= len(io.still) else np.zeros((n, 3))
         extra = io.no_force if external_force is None else np.asarray(external_force, float)
         has_extra = external_force is not None
+        shaking, mj_step, matmul = vib.active, mujoco.mj_step, np.matmul
+        qvel, com, ipos, neg_drag, xfrc, xmat = io.qvel, io.subtree_com, io.xipos, io.neg_drag, io.xfrc, io.xmat
         for i in range(n):
-            _airframe_wrench(io.qvel, io.subtree_com, io.xipos, air[i], extra, has_extra, io.neg_drag, io.xfrc)
-            if vib.active:
+            _airframe_wrench(qvel, com, ipos, air[i], extra, has_extra, neg_drag, xfrc)
+            if shaking:
                 vib.wrench_into(io.act, self.motor_act, self.dt, io.body_wrench)
-                np.matmul(io.xmat, io.body_force, out=io.world_force)
-                np.matmul(io.xmat, io.body_torque, out=io.world_torque)
-                io.xfrc += io.rotated
-            mujoco.mj_step(m, d)
+                matmul(xmat, io.body_force, out=io.world_force)  # the BLAS call the array formula made
+                matmul(xmat, io.body_torque, out=io.world_torque)
+                xfrc += io.rotated
+            mj_step(m, d)
             if camera_out is not None:
                 camera_out[i] = io.cam_xmat
             if self.record_camera:
                 self.camera_rotations.append(io.cam_xmat.copy())
             if on_step is not None:
                 on_step(d.time)
-        if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
+        if not _all_finite(io.qpos, io.qvel):
             raise SimulationDiverged(f"NaN state at t={d.time:.3f}")
-        if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
+        if io.bad_qacc.number > 0:
             raise SimulationDiverged(f"MuJoCo instability (bad qacc) at t={d.time:.3f}")
-        if d.qpos[2] < 0.15:
+        if io.qpos[2] < 0.15:
             raise SimulationDiverged(f"crash into the ground at t={d.time:.3f}")
 
     # ----------------------------------------------------------- read-outs

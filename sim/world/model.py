@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import mujoco
 import numpy as np
+from numba import njit
 
 from scenes.config import SceneConfig
 
@@ -33,6 +34,77 @@ class RotorGeometry:
     hover_thrust: float  # per rotor for the whole vehicle's weight, N
 
 
+@njit(cache=True)
+def _airframe_wrench(qvel: np.ndarray, subtree_com: np.ndarray, xipos: np.ndarray, air: np.ndarray, extra: np.ndarray,
+                     has_extra: bool, neg_drag: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover - compiled
+    """Drag relative to the air (plus ``extra``) into ``out[0:3]``, N, and its moment into ``out[3:6]``, N m.
+
+    ``xfrc_applied`` acts at the airframe's COM (``xipos``); the moment
+    moves the force to the whole vehicle's COM (``subtree_com``, gimbal
+    included). The operations are those of ``-drag * (v - air) (+ extra)``
+    and ``numpy.cross(com - xipos, force)``, in their order.
+    """
+    f0 = neg_drag[0] * (qvel[0] - air[0])
+    f1 = neg_drag[1] * (qvel[1] - air[1])
+    f2 = neg_drag[2] * (qvel[2] - air[2])
+    if has_extra:
+        f0 = f0 + extra[0]
+        f1 = f1 + extra[1]
+        f2 = f2 + extra[2]
+    l0 = subtree_com[0] - xipos[0]
+    l1 = subtree_com[1] - xipos[1]
+    l2 = subtree_com[2] - xipos[2]
+    out[0], out[1], out[2] = f0, f1, f2
+    out[3] = l1 * f2 - l2 * f1
+    out[4] = l2 * f0 - l0 * f2
+    out[5] = l0 * f1 - l1 * f0
+
+
+@njit(cache=True)
+def _all_finite(a: np.ndarray, b: np.ndarray) -> bool:  # pragma: no cover - compiled
+    """``numpy.isfinite(a).all() and numpy.isfinite(b).all()`` without the temporaries."""
+    for x in a:
+        if not np.isfinite(x):
+            return False
+    for x in b:
+        if not np.isfinite(x):
+            return False
+    return True
+
+
+class _StepBuffers:
+    """Views into ``MjData`` and scratch arrays that :meth:`World.step` reuses every physics step.
+
+    The views stay valid for the life of the ``MjData`` (``mj_resetData``
+    keeps its buffers).
+    """
+
+    def __init__(self, world: "World", max_steps: int) -> None:
+        d, b = world.data, world.uav_body
+        self.qpos = d.qpos  # (nq,) world position first
+        self.qvel = d.qvel  # (nv,) world linear velocity first
+        self.bad_qacc = d.warning[mujoco.mjtWarning.mjWARN_BADQACC]  # a live view: .number counts the warnings
+        self.subtree_com = d.subtree_com[b]  # (3,) whole vehicle's COM, m
+        self.xipos = d.xipos[b]  # (3,) airframe COM, m
+        self.xmat = d.xmat[b].reshape(3, 3)  # body-to-world rotation
+        self.xfrc = d.xfrc_applied[b]  # (6,) world force N, torque N m
+        self.act = d.act  # rotor thrusts at motor_act, N
+        self.cam_xmat = d.cam_xmat[world.camera_id].reshape(3, 3)
+        self.neg_drag = -np.asarray(world.cfg.vehicle.drag_ns_per_m, float)  # (3,) N s/m
+        self.no_force = np.zeros(3)
+        self.air = np.empty((max_steps, 3))  # wind per step, m/s
+        self.still = np.zeros((max_steps, 3))
+        self.body_wrench = np.empty((2, 3))  # vibration force N and torque N m, body frame
+        self.body_force, self.body_torque = self.body_wrench  # row views
+        self.rotated = np.empty(6)  # the same in the world frame
+        self.world_force, self.world_torque = self.rotated[:3], self.rotated[3:]
+        # load (or compile) the kernels now, inside World(cfg), which runs while a tracker child warms up,
+        # rather than at the first step
+        scratch = np.zeros(6)
+        _airframe_wrench(scratch, scratch, scratch, scratch, scratch, False, scratch, scratch)
+        _all_finite(scratch, scratch)
+        world.vibration.warm_up()
+        world.wind.warm_up()
 
 
 def _distance_table(path: PathTrajectory, duration_s: float, dt: float = 0.2) -> np.ndarray:
@@ -41,10 +113,6 @@ def _distance_table(path: PathTrajectory, duration_s: float, dt: float = 0.2) ->
     speed = np.array([path.state(float(t)).speed for t in ts])
     dist = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * dt)])
     return np.vstack([ts, dist, speed])
-
-
-def _yaw_quat(yaw: float) -> np.ndarray:
-    return np.array([math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)])
 
 
 class World:
@@ -101,7 +169,6 @@ class World:
             yaw_moment=np.array(ROTOR_YAW_SIGN) * cfg.vehicle.yaw_moment_per_thrust_m,
             max_thrust=max_thrust, hover_thrust=self.mass * GRAVITY / 4)
         self.servo_rate_limit = float(m.actuator_ctrlrange[self.servo_ids[0], 1])
-        self._drag = np.asarray(cfg.vehicle.drag_ns_per_m, float)
         self.dt = float(m.opt.timestep)
 
         self.traffic = [(mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, n),
@@ -115,7 +182,9 @@ class World:
                           random_walk_trajectory(self.town, rng, float(rng.uniform(0.9, 1.6)), 0.8, cfg.duration_s,
                                                  lane_offset=self.town.road_width / 2 + 1.0))
                          for n, rng in zip(self.composition.distractor_people, walker_rngs)]
-        self._traffic_mocap = [int(m.body_mocapid[b]) for b, _ in self.traffic]
+        # (mocap id, path) of everything that moves kinematically, target first
+        self._mocap_paths = [(self.target_mocap, self.target_path),
+                             *((int(m.body_mocapid[b]), path) for b, path in self.traffic)]
         self._init_animation()
         self._base_sun = m.light_diffuse[0].copy()
         from .disturbances import RotorVibration, Wind
@@ -126,6 +195,7 @@ class World:
         self.wind = Wind(cfg.disturbances, wind_rng)
         self.camera_rotations: list[np.ndarray] = []  # camera orientation after every physics step
         self.record_camera = False
+        self._io = _StepBuffers(self, cfg.rates.physics_hz // cfg.rates.control_hz)
         self.reset()
 
     # -------------------------------------------------------------- state
@@ -149,20 +219,24 @@ class World:
         paths = {"target": self.target_path, **{mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, b): p
                                                  for b, p in self.traffic}}
         # rest offsets: a geom's compiled pose is its joint position plus its mesh's recentring offset
-        self._limbs = []  # (geom, joint (3,), mesh offset (3,), mesh quat (4,), part name, distance table)
+        self._walkers = []  # per walking mover: (distance table, its limbs)
         self._props = []  # (geom, hub (3,), mesh offset, mesh quat, spin sign)
         for mv in self.composition.movers:
-            table = _distance_table(paths[mv.body], self.cfg.duration_s) if mv.limbs else None
-            for geom, joint in mv.limbs:
-                g = gid(geom)
-                mesh = int(m.geom_dataid[g])
-                self._limbs.append((g, np.array(joint), m.mesh_pos[mesh].copy(), m.mesh_quat[mesh].copy(),
-                                    geom[len(mv.body) + 1:], table))
+            if mv.limbs:
+                # (geom pos view (3,), geom quat view (4,), joint (3,), mesh offset (3,), mesh quat (4,), part)
+                limbs = []
+                for geom, joint in mv.limbs:
+                    g = gid(geom)
+                    mesh = int(m.geom_dataid[g])
+                    limbs.append((m.geom_pos[g], m.geom_quat[g], np.array(joint, float), m.mesh_pos[mesh].copy(),
+                                  m.mesh_quat[mesh].copy(), geom[len(mv.body) + 1:]))
+                self._walkers.append((_distance_table(paths[mv.body], self.cfg.duration_s), limbs))
             for k, (geom, hub) in enumerate(mv.props):
                 g = gid(geom)
                 mesh = int(m.geom_dataid[g])
                 self._props.append((g, np.array(hub), m.mesh_pos[mesh].copy(), m.mesh_quat[mesh].copy(),
                                     1.0 if k % 2 == 0 else -1.0))
+        self._rot, self._quat, self._offset = np.empty((3, 3)), np.empty(4), np.empty(3)  # scratch
         self._shadow_offset = np.zeros(2)
         self._shadows = []  # (shadow mocap id, mover mocap id, shadow geom, mesh ids per bin)
         if self.cfg.environment.shadows == "baked":
@@ -178,23 +252,25 @@ class World:
     def _animate(self, t: float) -> None:
         """Walk cycles, spinning propellers and shadows for the movers' poses at ``t``."""
         m, d = self.model, self.data
-        rot = np.empty(9)
-        q = np.empty(4)
-        for g, joint, off, mquat, part, table in self._limbs:
+        rot, q, off_now = self._rot, self._quat, self._offset
+        rot9 = rot.reshape(9)
+        qy = np.zeros(4)
+        for table, limbs in self._walkers:  # one gait phase per walker, shared by its limbs
             phase = 2 * np.pi * np.interp(t, table[0], table[1]) / models.STRIDE_M
             speed = float(np.interp(t, table[0], table[2]))
-            angle = models.walk_angles(phase, speed)[part]
-            c, s = math.cos(angle / 2), math.sin(angle / 2)
-            qy = np.array([c, 0.0, -s, 0.0])  # a forward swing (toes ahead) is a negative pitch about +y
-            mujoco.mju_quat2Mat(rot, qy)
-            m.geom_pos[g] = joint + rot.reshape(3, 3) @ off
-            mujoco.mju_mulQuat(q, qy, mquat)
-            m.geom_quat[g] = q
+            angles = models.walk_angles(phase, speed)
+            for geom_pos, geom_quat, joint, off, mquat, part in limbs:
+                angle = angles[part]
+                # a forward swing (toes ahead) is a negative pitch about +y
+                qy[0], qy[2] = math.cos(angle / 2), -math.sin(angle / 2)
+                mujoco.mju_quat2Mat(rot9, qy)
+                np.add(joint, np.matmul(rot, off, out=off_now), out=geom_pos)
+                mujoco.mju_mulQuat(geom_quat, qy, mquat)
         for g, hub, off, mquat, sign in self._props:
             spin = sign * 2 * np.pi * 95.0 * t + 0.7 * g  # about 5700 rpm
             qz = np.array([math.cos(spin / 2), 0.0, 0.0, math.sin(spin / 2)])
-            mujoco.mju_quat2Mat(rot, qz)
-            m.geom_pos[g] = hub + rot.reshape(3, 3) @ off
+            mujoco.mju_quat2Mat(rot9, qz)
+            m.geom_pos[g] = hub + rot @ off
             mujoco.mju_mulQuat(q, qz, mquat)
             m.geom_quat[g] = q
         for shadow_mid, mover_mid, g, meshes in self._shadows:
@@ -226,13 +302,12 @@ class World:
     def update_kinematics(self, t: float) -> None:
         """Move the target and distractors to time ``t`` and vary the light."""
         d = self.data
-        st = self.target_path.state(t)
-        d.mocap_pos[self.target_mocap] = st.position
-        d.mocap_quat[self.target_mocap] = _yaw_quat(st.yaw)
-        for mid, (_, path) in zip(self._traffic_mocap, self.traffic):
-            s = path.state(t)
-            d.mocap_pos[mid] = s.position
-            d.mocap_quat[mid] = _yaw_quat(s.yaw)
+        mocap_pos, mocap_quat = d.mocap_pos, d.mocap_quat
+        for mid, path in self._mocap_paths:
+            st = path.state(t)
+            mocap_pos[mid] = st.position
+            quat = mocap_quat[mid]
+            quat[0], quat[1], quat[2], quat[3] = math.cos(st.yaw / 2), 0.0, 0.0, math.sin(st.yaw / 2)  # yaw about z
         self._animate(t)
         env = self.cfg.environment
         if env.light_change_period_s > 0 and env.light_change_amplitude > 0:
@@ -244,44 +319,64 @@ class World:
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_camlight(self.model, self.data)
 
-    def step(self, n: int, external_force: np.ndarray | None = None, on_step=None) -> None:
-        """Advance ``n`` physics steps with drag relative to the wind, rotor vibration and an optional extra world force.
+    def step(self, n: int, external_force: np.ndarray | None = None, on_step=None,
+             camera_out: np.ndarray | None = None) -> None:
+        """Advance ``n`` physics steps with drag relative to the wind, rotor vibration and an optional extra force.
 
-        ``on_step(time)`` is called after each step (sub-exposure rendering).
+        Parameters
+        ----------
+        n : int
+            Physics steps.
+        external_force : ndarray, shape (3,), optional
+            Extra world-frame force on the vehicle, N, held over the ``n`` steps.
+        on_step : callable, optional
+            ``on_step(time)`` after each step (sub-exposure rendering).
+        camera_out : ndarray, shape (>= n, 3, 3), optional
+            Receives the camera-to-world rotation after each step (the jitter meter's samples).
 
         Raises
         ------
         SimulationDiverged
             On a NaN state, a crash into the ground or MuJoCo instability warnings.
+
+        Notes
+        -----
+        The wrench is evaluated every step, as before, from preallocated
+        views of ``MjData`` (no per-step arrays): a compiled kernel for the
+        drag, its lever and the rotor imbalance, and numpy's ``matmul``
+        (the same BLAS call as before) to rotate the body-frame vibration
+        into the world. The state after each step is bit-identical to the
+        array formulas this replaced.
         """
-        d, m = self.data, self.model
-        b = self.uav_body
-        vib, wind = self.vibration, self.wind
-        for _ in range(n):
-            air = wind.step(self.dt) if wind.active else 0.0
-            force = -self._drag * (d.qvel[0:3] - air)
-            if external_force is not None:
-                force = force + external_force
-            # xfrc_applied acts at the airframe's COM; move it to the whole vehicle's COM (gimbal included)
-            lever = d.subtree_com[b] - d.xipos[b]
-            torque = np.cross(lever, force)
-            if vib.active:
-                f_body, t_body = vib.body_wrench(d.act[self.motor_act], self.dt)
-                rot = d.xmat[b].reshape(3, 3)
-                force = force + rot @ f_body
-                torque = torque + rot @ t_body
-            d.xfrc_applied[b, 0:3] = force
-            d.xfrc_applied[b, 3:6] = torque
-            mujoco.mj_step(m, d)
+        m, d = self.model, self.data
+        vib, io = self.vibration, self._io
+        if self.wind.active:
+            air = self.wind.fill(self.dt, io.air[:n] if n <= len(io.air) else np.empty((n, 3)))
+        else:
+            air = io.still[:n] if n <= len(io.still) else np.zeros((n, 3))
+        extra = io.no_force if external_force is None else np.asarray(external_force, float)
+        has_extra = external_force is not None
+        shaking, mj_step, matmul = vib.active, mujoco.mj_step, np.matmul
+        qvel, com, ipos, neg_drag, xfrc, xmat = io.qvel, io.subtree_com, io.xipos, io.neg_drag, io.xfrc, io.xmat
+        for i in range(n):
+            _airframe_wrench(qvel, com, ipos, air[i], extra, has_extra, neg_drag, xfrc)
+            if shaking:
+                vib.wrench_into(io.act, self.motor_act, self.dt, io.body_wrench)
+                matmul(xmat, io.body_force, out=io.world_force)  # the BLAS call the array formula made
+                matmul(xmat, io.body_torque, out=io.world_torque)
+                xfrc += io.rotated
+            mj_step(m, d)
+            if camera_out is not None:
+                camera_out[i] = io.cam_xmat
             if self.record_camera:
-                self.camera_rotations.append(d.cam_xmat[self.camera_id].reshape(3, 3).copy())
+                self.camera_rotations.append(io.cam_xmat.copy())
             if on_step is not None:
                 on_step(d.time)
-        if not np.all(np.isfinite(d.qpos)) or not np.all(np.isfinite(d.qvel)):
+        if not _all_finite(io.qpos, io.qvel):
             raise SimulationDiverged(f"NaN state at t={d.time:.3f}")
-        if d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0:
+        if io.bad_qacc.number > 0:
             raise SimulationDiverged(f"MuJoCo instability (bad qacc) at t={d.time:.3f}")
-        if d.qpos[2] < 0.15:
+        if io.qpos[2] < 0.15:
             raise SimulationDiverged(f"crash into the ground at t={d.time:.3f}")
 
     # ----------------------------------------------------------- read-outs

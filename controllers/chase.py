@@ -108,13 +108,14 @@ class ChaseParams:
     """What the vehicle aims for relative to the target: the scene's ``[flight.chase]`` table."""
 
     mode: Literal["standoff", "orbit"] = "standoff"
-    standoff_distance_m: float = 14.0  # horizontal distance behind the target, m
-    standoff_height_m: float = 12.0  # height above the target, m
-    orbit_radius_m: float = 15.0  # orbit radius, m
-    orbit_rate_dps: float = 10.0  # orbit angular rate, deg/s
-    min_speed_for_heading_mps: float = 0.8  # below this the "behind" direction is held, m/s
-    heading_blend_per_s: float = 1.5  # how fast the standoff direction turns towards the new "behind", 1/s
-    # scripted altitude sweep: (time s, height above target m) knots replacing standoff_height_m
+    standoff_distance_m: float = 14.0  # horizontal distance behind the target, m; range [0, 200]
+    standoff_height_m: float = 12.0  # height above the target, m; range (1, 500]
+    orbit_radius_m: float = 15.0  # orbit radius, m; range (1, 200]
+    orbit_rate_dps: float = 10.0  # orbit angular rate, deg/s; range [-180, 180]
+    min_speed_for_heading_mps: float = 0.8  # below this the "behind" direction is held, m/s; range [0, 10]
+    heading_blend_per_s: float = 1.5  # how fast the standoff direction turns to the new "behind", 1/s; (0, 100]
+    # scripted altitude sweep: (time s, height above target m) knots replacing standoff_height_m;
+    # times increasing in [0, 3600], heights in (1, 500]
     height_profile: tuple[tuple[float, float], ...] = ()
 
 

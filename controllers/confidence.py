@@ -33,10 +33,11 @@ FOUND_SCORE = 50.0  # what a found/lost tracker reports when found (tracker.open
 class ConfidenceParams:
     """How raw tracker scores map onto the common 0-1 confidence."""
 
-    psrm_floor: float = 2.0  # PSRM at confidence 0 (CPCF family), PSRM units
-    psrm_full: float = 10.0  # PSRM at confidence 1, PSRM units
-    siamese_floor: float = 0.90  # Siamese score at confidence 0 (nanotrack: 0.89 median with the target absent), 0-1
-    siamese_full: float = 0.99  # Siamese score at confidence 1 (0.993 median on target), 0-1
+    psrm_floor: float = 2.0  # PSRM at confidence 0 (CPCF family), PSRM units; range [0, 100], below psrm_full
+    psrm_full: float = 10.0  # PSRM at confidence 1, PSRM units; range (0, 100]
+    # Siamese score at confidence 0 (nanotrack: 0.89 median with the target absent), 0-1; [0, 1], below siamese_full
+    siamese_floor: float = 0.90
+    siamese_full: float = 0.99  # Siamese score at confidence 1 (0.993 median on target), 0-1; range (0, 1]
 
 
 def tracker_family(name: str) -> str:

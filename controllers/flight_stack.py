@@ -31,19 +31,19 @@ from .vehicle import AttitudeController, Mixer, PositionController, VehicleGains
 class EstimatorParams:
     """The target filter (constant velocity, white acceleration)."""
 
-    accel_noise: float = 4.0  # acceleration process noise spectral density, (m/s^2)^2 s
-    meas_std_m: float = 0.4  # position measurement noise at zero range, m
-    meas_std_per_m: float = 0.02  # growth of the measurement noise with range, m per m
+    accel_noise: float = 4.0  # acceleration process noise spectral density, (m/s^2)^2 s; range (0, 1000]
+    meas_std_m: float = 0.4  # position measurement noise at zero range, m; range (0, 100]
+    meas_std_per_m: float = 0.02  # growth of the measurement noise with range, m per m; range [0, 1]
 
 
 @dataclass(frozen=True, kw_only=True)
 class SearchParams:
     """What the vehicle does while the track is lost."""
 
-    climb_m: float = 4.0  # climb this much above the height at the loss to widen the view, m
-    scan_amplitude_deg: float = 40.0  # gimbal pan swing either side of the last bearing, deg
-    scan_period_s: float = 4.0  # one full swing left and right, s
-    scan_tilt_offset_deg: float = 5.0  # the scan looks this much above the last target position, deg
+    climb_m: float = 4.0  # climb this much above the height at the loss to widen the view, m; range [0, 50]
+    scan_amplitude_deg: float = 40.0  # gimbal pan swing either side of the last bearing, deg; range [0, 180]
+    scan_period_s: float = 4.0  # one full swing left and right, s; range (0, 120]
+    scan_tilt_offset_deg: float = 5.0  # the scan looks this much above the last target position, deg; range [-90, 90]
 
 
 @dataclass(frozen=True, kw_only=True)

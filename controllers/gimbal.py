@@ -14,12 +14,12 @@ from .pid import PID, PIDGains
 class GimbalGains:
     """Gains of both gimbal axes (defaults chosen in :mod:`controllers.design`)."""
 
-    kp: float = 8.0  # angle error -> rate, 1/s
-    ki: float = 1.5  # 1/s^2
-    kd: float = 0.0  # s^0
-    derivative_tau_s: float = 0.02  # s
-    max_rate_dps: float = 200.0  # rate command limit, deg/s
-    integral_limit_dps: float = 20.0  # clamp on the integral contribution, deg/s
+    kp: float = 8.0  # angle error -> rate, 1/s; range (0, 100]
+    ki: float = 1.5  # 1/s^2; range [0, 100]
+    kd: float = 0.0  # s^0; range [0, 10]
+    derivative_tau_s: float = 0.02  # s; range (0, 1]
+    max_rate_dps: float = 200.0  # rate command limit, deg/s; range (0, 2000]
+    integral_limit_dps: float = 20.0  # clamp on the integral contribution, deg/s; range [0, 2000]
 
 
 def pixel_to_ray(u: float, v: float, fx: float, fy: float, cx: float, cy: float) -> np.ndarray:

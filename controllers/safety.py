@@ -12,15 +12,15 @@ import numpy as np
 class SafetyParams:
     """Where and how the vehicle may fly, whatever the target estimate says."""
 
-    min_height_m: float = 5.0  # minimum clearance above the ground and above building roofs, m
-    building_margin_m: float = 1.0  # horizontal margin around a building footprint that counts as the building, m
-    lookahead_s: float = 1.5  # the clearance is kept along the path flown over this time ahead, s
-    climb_first_tolerance_m: float = 1.0  # this far below the floor ahead, the vehicle stops and climbs first, m
-    geofence_margin_m: float = 5.0  # the vehicle stays this far inside the town's edge, m
-    max_height_m: float = 80.0  # ceiling above the ground, m
-    max_speed_mps: float = 15.0  # horizontal speed limit of the set-point (its motion and its feed-forward), m/s
-    max_accel_mps2: float = 6.0  # horizontal acceleration limit of the set-point's feed-forward, m/s^2
-    target_margin_m: float = 2.0  # target estimates are clamped this far inside the town's ground, m
+    min_height_m: float = 5.0  # minimum clearance above the ground and above building roofs, m; range [1, 100]
+    building_margin_m: float = 1.0  # margin around a building footprint that counts as the building, m; [0, 50]
+    lookahead_s: float = 1.5  # the clearance is kept along the path flown over this time ahead, s; range [0, 10]
+    climb_first_tolerance_m: float = 1.0  # this far below the floor ahead: stop and climb first, m; [0, 50]
+    geofence_margin_m: float = 5.0  # the vehicle stays this far inside the town's edge, m; range [0, 100]
+    max_height_m: float = 80.0  # ceiling above the ground, m; range [1, 500]
+    max_speed_mps: float = 15.0  # horizontal speed limit of the set-point (motion and feed-forward), m/s; (0, 50]
+    max_accel_mps2: float = 6.0  # horizontal acceleration limit of the set-point's feed-forward, m/s^2; range (0, 50]
+    target_margin_m: float = 2.0  # target estimates are clamped this far inside the town's ground, m; range [0, 100]
 
 
 @dataclass(frozen=True)

@@ -9,12 +9,12 @@ from dataclasses import dataclass, field
 class TargetClass:
     """Prior knowledge about one kind of target."""
 
-    size_m: float  # largest extent, m (range from box size for airborne targets, box-size plausibility)
-    min_size_m: float  # smallest extent seen from any side, m (box-size plausibility)
-    centre_height_m: float  # height of the visual centre above the ground, m (0 for airborne targets)
+    size_m: float  # largest extent, m (range from box size for airborne targets, box-size plausibility); (0, 50]
+    min_size_m: float  # smallest extent seen from any side, m (box-size plausibility); (0, size_m]
+    centre_height_m: float  # height of the visual centre above the ground, m (0 for airborne targets); [0, 10]
     airborne: bool = False  # range from box size instead of intersecting the ray with the ground
-    max_speed_mps: float  # fastest it can move, m/s
-    max_accel_mps2: float  # hardest it can accelerate or brake, m/s^2
+    max_speed_mps: float  # fastest it can move, m/s; (0, 100]
+    max_accel_mps2: float  # hardest it can accelerate or brake, m/s^2; (0, 100]
 
 
 @dataclass(frozen=True, kw_only=True)

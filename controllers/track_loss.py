@@ -9,19 +9,19 @@ from dataclasses import dataclass
 class LossParams:
     """When a track counts as lost and when as recovered (confidence on the common 0-1 scale)."""
 
-    min_confidence: float = 0.2  # a measurement below this confidence is weak, 0-1 (PSRM 3.6 for the CPCF family)
-    lost_after_s: float = 0.5  # weak or rejected measurements for this long (frame time) -> lost, s
-    clear_after_good: int = 8  # good measurements in a row that end a run of bad ones
-    gate_chi2: float = 16.0  # innovation gate: squared Mahalanobis distance (3 dof; 16 ~ 99.9 %)
-    accel_window_s: float = 1.0  # the estimate's velocity change is checked over spans up to this, s
-    accel_slack_mps: float = 0.3  # velocity noise of the estimate allowed on top of the target's top acceleration, m/s
-    max_range_m: float = 150.0  # a measurement implying a target farther than this is implausible, m
-    size_ratio_max: float = 3.0  # box size may differ from the prior's at the implied range by this factor
-    recover_confidence: float = 0.6  # while lost, only measurements at least this confident count, 0-1
-    recover_after_s: float = 0.6  # consistent confident measurements for this long (frame time) -> recovered, s
-    candidate_gap_s: float = 0.2  # a recovery candidate unseen for longer than this starts over, s
+    min_confidence: float = 0.2  # below this confidence a measurement is weak (PSRM 3.6 for CPCF), 0-1; [0, 1]
+    lost_after_s: float = 0.5  # weak or rejected measurements for this long (frame time) -> lost, s; range (0, 60]
+    clear_after_good: int = 8  # good measurements in a row that end a run of bad ones; range [1, 1000]
+    gate_chi2: float = 16.0  # innovation gate: squared Mahalanobis distance (3 dof; 16 ~ 99.9 %); range (0, 1000]
+    accel_window_s: float = 1.0  # the estimate's velocity change is checked over spans up to this, s; range (0, 10]
+    accel_slack_mps: float = 0.3  # estimate's velocity noise allowed on top of the target's top accel, m/s; [0, 10]
+    max_range_m: float = 150.0  # a measurement implying a target farther than this is implausible, m; range (0, 2000]
+    size_ratio_max: float = 3.0  # box size may differ from the prior's at the implied range by this factor; [1, 100]
+    recover_confidence: float = 0.6  # while lost, only measurements at least this confident count, 0-1; range [0, 1]
+    recover_after_s: float = 0.6  # consistent confident measurements this long (frame time) -> recovered, s; [0, 60]
+    candidate_gap_s: float = 0.2  # a recovery candidate unseen for longer than this starts over, s; range (0, 10]
     recover_gate_m: float = 4.0  # while lost: radius around the last estimate at the moment of loss, m,
-    # widened by the target's top speed times the time since the loss
+    # widened by the target's top speed times the time since the loss; range (0, 500]
 
 
 @dataclass(frozen=True)

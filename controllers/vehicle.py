@@ -16,20 +16,20 @@ GRAVITY = 9.81
 class VehicleGains:
     """Gains of the vehicle cascade (defaults chosen in :mod:`controllers.design`)."""
 
-    pos_kp: tuple[float, float, float] = (1.0, 1.0, 1.6)  # position error -> velocity set-point, 1/s
-    vel_kp: tuple[float, float, float] = (2.0, 2.0, 3.0)  # velocity error -> acceleration, 1/s
-    vel_ki: tuple[float, float, float] = (0.3, 0.3, 0.8)  # integral of velocity error, 1/s^2
-    max_speed_mps: float = 14.0  # horizontal velocity set-point limit, m/s
-    max_climb_mps: float = 4.0  # upward velocity set-point limit, m/s
-    max_descent_mps: float = 2.0  # downward velocity set-point limit, m/s
-    max_accel_mps2: float = 6.0  # horizontal acceleration limit, m/s^2
-    thrust_headroom: float = 0.85  # share of the rotors' total thrust the position loop may ask for (rest: attitude)
-    max_tilt_deg: float = 35.0  # attitude set-point tilt limit, deg
-    att_kp: tuple[float, float, float] = (5.0, 5.0, 2.5)  # attitude error -> body rate, 1/s
-    rate_kp: tuple[float, float, float] = (14.0, 14.0, 6.0)  # rate error -> angular acceleration, 1/s
-    rate_ki: tuple[float, float, float] = (2.0, 2.0, 1.0)  # 1/s^2
-    rate_kd: tuple[float, float, float] = (0.0, 0.0, 0.0)  # s^0
-    max_rate_dps: tuple[float, float, float] = (220.0, 220.0, 120.0)  # body-rate set-point limits, deg/s
+    pos_kp: tuple[float, float, float] = (1.0, 1.0, 1.6)  # position error -> velocity set-point, 1/s; (0, 20] each
+    vel_kp: tuple[float, float, float] = (2.0, 2.0, 3.0)  # velocity error -> acceleration, 1/s; range (0, 50] each
+    vel_ki: tuple[float, float, float] = (0.3, 0.3, 0.8)  # integral of velocity error, 1/s^2; range [0, 50] each
+    max_speed_mps: float = 14.0  # horizontal velocity set-point limit, m/s; range (0, 50]
+    max_climb_mps: float = 4.0  # upward velocity set-point limit, m/s; range (0, 20]
+    max_descent_mps: float = 2.0  # downward velocity set-point limit, m/s; range (0, 20]
+    max_accel_mps2: float = 6.0  # horizontal acceleration limit, m/s^2; range (0, 50]
+    thrust_headroom: float = 0.85  # share of the rotors' thrust the position loop may use (rest: attitude); [0.3, 1]
+    max_tilt_deg: float = 35.0  # attitude set-point tilt limit, deg; range (0, 80)
+    att_kp: tuple[float, float, float] = (5.0, 5.0, 2.5)  # attitude error -> body rate, 1/s; range (0, 50] each
+    rate_kp: tuple[float, float, float] = (14.0, 14.0, 6.0)  # rate error -> angular acceleration, 1/s; (0, 200] each
+    rate_ki: tuple[float, float, float] = (2.0, 2.0, 1.0)  # 1/s^2; range [0, 200] each
+    rate_kd: tuple[float, float, float] = (0.0, 0.0, 0.0)  # s^0; range [0, 10] each
+    max_rate_dps: tuple[float, float, float] = (220.0, 220.0, 120.0)  # body-rate limits, deg/s; (0, 2000] each
 
 
 @dataclass(frozen=True)

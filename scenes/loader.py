@@ -23,6 +23,10 @@ MAX_DURATION_S = 3600.0  # one simulated hour: longer runs are a typo, and s(t) 
 MAX_SPEED_MPS = 100.0  # target speeds: a random walk's length and s(t) tables grow with speed * duration
 MAX_COORD_M = 10_000.0  # waypoint coordinates: the spline is sampled every 5 cm
 MIN_PATH_M = 0.1  # a waypoint path shorter than this has no direction to move along
+MAX_ALTITUDE_M = 500.0  # heights above the ground (target, chase, ceiling): the legal ceiling for small UAVs is 120 m
+MAX_WIND_MPS = 30.0  # mean wind per axis (a storm; small UAVs stop flying near 15 m/s)
+MAX_PSRM = 100.0  # ends of the PSRM confidence ramp, PSRM units (the default ramp is 2-10; found/lost peers say 50)
+MAX_NESTING = 12  # tables and arrays a scene file may nest (the format needs 5: target.trajectory.waypoints[i][j])
 # Names end up in folder names and in the MJCF model attribute: no path separators, quotes or markup.
 _UNSAFE_NAME = re.compile(r'[/\\"<>&\x00-\x1f\x7f]')
 
@@ -42,12 +46,12 @@ def _type_name(tp) -> str:
     return getattr(tp, "__name__", str(tp))
 
 
-def _convert(value: Any, tp, where: str):
+def _convert(value: Any, tp, where: str, base=None):
     origin = get_origin(tp)
     if dataclasses.is_dataclass(tp):
         if not isinstance(value, dict):
             raise SceneError(f"{where}: expected a table, got {type(value).__name__}")
-        return _build(tp, value, where)
+        return _build(tp, value, where, base)
     if origin is Literal:
         if value not in get_args(tp):
             raise SceneError(f"{where}: {value!r} is not one of {_type_name(tp)}")
@@ -80,7 +84,12 @@ def _convert(value: Any, tp, where: str):
     raise SceneError(f"{where}: unsupported field type {tp}")
 
 
-def _build(cls, data: dict, where: str):
+def _build(cls, data: dict, where: str, base=None):
+    """``cls`` from a table; keys the table leaves out keep ``base``'s values (else the field defaults).
+
+    ``base`` matters where a field's default is an instance with its own values, such as
+    ``flight.prior.car``: a table that sets only ``size_m`` keeps the car's other values.
+    """
     hints = typing.get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(data) - set(fields))
@@ -88,7 +97,13 @@ def _build(cls, data: dict, where: str):
         raise SceneError(f"{where}{'.' if where else ''}{unknown[0]}: unknown key (known: {', '.join(fields)})")
     kwargs = {}
     for name, value in data.items():
-        kwargs[name] = _convert(value, hints[name], f"{where}{'.' if where else ''}{name}")
+        f = fields[name]
+        sub_base = getattr(base, name) if base is not None else (
+            f.default_factory() if f.default_factory is not dataclasses.MISSING else None)
+        kwargs[name] = _convert(value, hints[name], f"{where}{'.' if where else ''}{name}",
+                                sub_base if dataclasses.is_dataclass(hints[name]) else None)
+    if base is not None:
+        kwargs = {**{n: getattr(base, n) for n in fields if n not in kwargs}, **kwargs}
     missing = [n for n, f in fields.items() if n not in kwargs and f.default is dataclasses.MISSING
                and f.default_factory is dataclasses.MISSING]
     if missing:
@@ -96,107 +111,176 @@ def _build(cls, data: dict, where: str):
     return cls(**kwargs)
 
 
-# (key path, predicate, requirement) checked after typing.
+def _in(lo: float, hi: float, unit: str = "", *, lo_open: bool = False, hi_open: bool = False):
+    """(predicate, requirement) for a number in [lo, hi] (``lo_open``/``hi_open``: that end excluded)."""
+    def ok(v) -> bool:
+        return (lo < v if lo_open else lo <= v) and (v < hi if hi_open else v <= hi)
+    return ok, f"must be in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}{' ' + unit if unit else ''}"
+
+
+def _each(lo: float, hi: float, unit: str = "", **open_ends):
+    """(predicate, requirement) for a vector whose every value is in [lo, hi]."""
+    one, requirement = _in(lo, hi, unit, **open_ends)
+    return (lambda v: all(one(x) for x in v)), f"each {requirement}"
+
+
+def _knots(max_t: float, lo: float, hi: float, unit: str, what: str, *, allow_empty: bool = False):
+    """(predicate, requirement) for (time s, value) knots: increasing times in [0, max_t], values in [lo, hi]."""
+    def ok(v) -> bool:
+        return ((allow_empty or len(v) >= 1) and all(0 <= t <= max_t and lo <= x <= hi for t, x in v)
+                and all(b[0] > a[0] for a, b in zip(v, v[1:])))
+    return ok, (f"needs {'' if allow_empty else '>= 1 '}(time, {what}) knots with increasing times in "
+                f"[0, {max_t:g}] s and {what}s in [{lo:g}, {hi:g}] {unit}")
+
+
+_POSITIVE = dict(lo_open=True)
+# Every number a scene can set, with the range a real vehicle, gimbal, camera, town or tracker could have; a test
+# (tests/scenes/test_loader.py) keeps this table complete. Relations between fields (the start inside the geofence,
+# a ramp's floor below its top, ...) are checked in :func:`validate`. (key path, predicate, requirement).
 _RANGES: tuple[tuple[str, Any, str], ...] = (
     ("seed", lambda v: 0 <= v <= MAX_SEED, "must be in [0, 2**63-1]"),
-    ("duration_s", lambda v: 0 < v <= MAX_DURATION_S, f"must be in (0, {MAX_DURATION_S:g}] s"),
-    ("latency_frames", lambda v: 0 <= v <= 30, "must be in [0, 30] frames"),
-    ("rates.physics_hz", lambda v: 0 < v <= 20_000, "must be in (0, 20000] Hz"),
-    ("rates.control_hz", lambda v: 0 < v <= 5_000, "must be in (0, 5000] Hz"),
-    ("rates.camera_hz", lambda v: 0 < v <= 1_000, "must be in (0, 1000] Hz"),
-    ("vehicle.mass_kg", lambda v: 0.1 <= v <= 20, "must be in [0.1, 20] kg"),
-    ("vehicle.arm_m", lambda v: 0.05 <= v <= 1.0, "must be in [0.05, 1] m"),
-    ("vehicle.inertia_kgm2", lambda v: all(x > 0 for x in v), "must be positive"),
-    ("vehicle.thrust_to_weight", lambda v: 1.2 <= v <= 6, "must be in [1.2, 6]"),
-    ("vehicle.motor_tau_s", lambda v: 0.005 <= v <= 0.2, "must be in [0.005, 0.2] s"),
-    ("vehicle.drag_ns_per_m", lambda v: all(x >= 0 for x in v), "must be >= 0"),
-    ("vehicle.start_pos_m", lambda v: v[2] > 0.5, "must start above 0.5 m"),
-    ("gimbal.max_rate_dps", lambda v: v > 0, "must be positive"),
-    ("gimbal.max_torque_nm", lambda v: v > 0, "must be positive"),
-    ("gimbal.servo_gain_nms", lambda v: v > 0, "must be positive"),
-    ("gimbal.damping_nms", lambda v: v >= 0, "must be >= 0"),
-    ("gimbal.armature_kgm2", lambda v: v >= 0, "must be >= 0"),
-    ("gimbal.pan_range_deg", lambda v: v[0] < v[1], "must be (low, high)"),
-    ("gimbal.tilt_range_deg", lambda v: v[0] < v[1] and -90 <= v[0] and v[1] <= 90, "must be (low, high) in [-90, 90]"),
+    ("duration_s", *_in(0, MAX_DURATION_S, "s", lo_open=True)),
+    ("latency_frames", *_in(0, 30, "frames")),
+    ("rates.physics_hz", *_in(0, 20_000, "Hz", lo_open=True)),
+    ("rates.control_hz", *_in(0, 5_000, "Hz", lo_open=True)),
+    ("rates.camera_hz", *_in(0, 1_000, "Hz", lo_open=True)),
+    # vehicle: from a 100 g micro quadrotor to a 20 kg heavy lifter
+    ("vehicle.mass_kg", *_in(0.1, 20, "kg")),
+    ("vehicle.arm_m", *_in(0.05, 1.0, "m")),
+    ("vehicle.inertia_kgm2", *_each(1e-5, 10, "kg m^2")),
+    ("vehicle.thrust_to_weight", *_in(1.2, 6)),
+    ("vehicle.motor_tau_s", *_in(0.005, 0.2, "s")),
+    ("vehicle.yaw_moment_per_thrust_m", *_in(0.001, 0.1, "m")),
+    ("vehicle.drag_ns_per_m", *_each(0, 10, "N s/m")),
+    ("vehicle.start_pos_m", *_each(-MAX_COORD_M, MAX_COORD_M, "m")),
+    ("vehicle.start_yaw_deg", *_in(-360, 360, "deg")),
+    ("gimbal.pan_range_deg", lambda v: -360 <= v[0] < v[1] <= 360, "must be (low, high) in [-360, 360] deg"),
+    ("gimbal.tilt_range_deg", lambda v: -90 <= v[0] < v[1] <= 90, "must be (low, high) in [-90, 90] deg"),
+    ("gimbal.max_rate_dps", *_in(0, 2000, "deg/s", **_POSITIVE)),
+    ("gimbal.max_torque_nm", *_in(0, 10, "N m", **_POSITIVE)),
+    ("gimbal.servo_gain_nms", *_in(0, 1, "N m s/rad", **_POSITIVE)),
+    ("gimbal.damping_nms", *_in(0, 1, "N m s/rad")),
+    ("gimbal.armature_kgm2", *_in(0, 0.01, "kg m^2")),
+    ("gimbal.pan_link_mass_kg", *_in(0.005, 2, "kg")),
+    ("gimbal.tilt_link_mass_kg", *_in(0.005, 2, "kg")),
+    ("gimbal.start_pan_deg", *_in(-360, 360, "deg")),
+    ("gimbal.start_tilt_deg", *_in(-90, 90, "deg")),
     ("camera.width", lambda v: TRUTH_RENDER_PX[0] <= v <= MAX_RESOLUTION_PX,
      f"must be in [{TRUTH_RENDER_PX[0]}, {MAX_RESOLUTION_PX}] px (the off-screen buffer also holds the "
      f"{TRUTH_RENDER_PX[0]}x{TRUTH_RENDER_PX[1]} ground-truth render)"),
     ("camera.height", lambda v: TRUTH_RENDER_PX[1] <= v <= MAX_RESOLUTION_PX,
      f"must be in [{TRUTH_RENDER_PX[1]}, {MAX_RESOLUTION_PX}] px (the off-screen buffer also holds the "
      f"{TRUTH_RENDER_PX[0]}x{TRUTH_RENDER_PX[1]} ground-truth render)"),
-    ("camera.hfov_deg", lambda v: 10 <= v <= 150, "must be in [10, 150] deg"),
-    ("target.trajectory.speed_profile", lambda v: len(v) >= 1 and all(0 <= s <= MAX_SPEED_MPS for _, s in v)
-     and all(b[0] > a[0] for a, b in zip(v, v[1:])),
-     f"needs >= 1 (time, speed) knot, increasing times, speeds in [0, {MAX_SPEED_MPS:g}] m/s"),
+    ("camera.hfov_deg", *_in(10, 150, "deg")),
+    ("target.color", lambda v: all(0 <= c <= 1 for c in v), "must be RGB in [0, 1]"),
+    ("target.trajectory.speed_profile", *_knots(MAX_DURATION_S, 0, MAX_SPEED_MPS, "m/s", "speed")),
     ("target.trajectory.waypoints", lambda v: all(abs(c) <= MAX_COORD_M for w in v for c in w),
      f"coordinates must be within +-{MAX_COORD_M:g} m"),
-    ("target.trajectory.cruise_speed_mps", lambda v: 0 < v <= MAX_SPEED_MPS, f"must be in (0, {MAX_SPEED_MPS:g}] m/s"),
-    ("target.trajectory.turn_speed_mps", lambda v: 0 < v <= MAX_SPEED_MPS, f"must be in (0, {MAX_SPEED_MPS:g}] m/s"),
-    ("target.trajectory.altitude_m", lambda v: v >= 0, "must be >= 0"),
-    ("target.color", lambda v: all(0 <= c <= 1 for c in v), "must be RGB in [0, 1]"),
-    ("environment.blocks", lambda v: 1 <= v <= 8, "must be in [1, 8]"),
-    ("environment.block_size_m", lambda v: 15 <= v <= 200, "must be in [15, 200] m"),
-    ("environment.road_width_m", lambda v: 3 <= v <= 20, "must be in [3, 20] m"),
-    ("environment.buildings_per_block", lambda v: 0 <= v <= 6, "must be in [0, 6]"),
-    ("environment.trees", lambda v: 0 <= v <= 200, "must be in [0, 200]"),
-    ("environment.distractor_cars", lambda v: 0 <= v <= 40, "must be in [0, 40]"),
-    ("environment.pedestrians", lambda v: 0 <= v <= 40, "must be in [0, 40]"),
-    ("environment.shadow_map_px", lambda v: 256 <= v <= 8192, "must be in [256, 8192]"),
-    ("environment.texture_px", lambda v: 256 <= v <= 4096, "must be in [256, 4096]"),
-    ("environment.sun_elevation_deg", lambda v: 5 <= v <= 90, "must be in [5, 90] deg"),
-    ("environment.light_change_amplitude", lambda v: 0 <= v <= 1, "must be in [0, 1]"),
-    ("environment.light_change_period_s", lambda v: v >= 0, "must be >= 0"),
-    ("environment.ambient", lambda v: 0 <= v <= 1, "must be in [0, 1]"),
-    ("environment.sun_intensity", lambda v: 0 <= v <= 2, "must be in [0, 2]"),
-    ("environment.sky_brightness", lambda v: 0 <= v <= 1, "must be in [0, 1]"),
-    ("environment.haze", lambda v: 0 <= v <= 1, "must be in [0, 1]"),
-    ("environment.visibility_m", lambda v: v == 0 or 50 <= v <= 100000, "must be 0 (off) or in [50, 100000] m"),
-    ("environment.lookalike_cars", lambda v: 0 <= v <= 40, "must be in [0, 40]"),
+    ("target.trajectory.cruise_speed_mps", *_in(0, MAX_SPEED_MPS, "m/s", **_POSITIVE)),
+    ("target.trajectory.turn_speed_mps", *_in(0, MAX_SPEED_MPS, "m/s", **_POSITIVE)),
+    ("target.trajectory.altitude_m", *_in(0, MAX_ALTITUDE_M, "m")),
+    ("environment.blocks", *_in(1, 8)),
+    ("environment.block_size_m", *_in(15, 200, "m")),
+    ("environment.road_width_m", *_in(3, 20, "m")),
+    ("environment.buildings_per_block", *_in(0, 6)),
+    ("environment.trees", *_in(0, 200)),
+    ("environment.distractor_cars", *_in(0, 40)),
+    ("environment.lookalike_cars", *_in(0, 40)),
+    ("environment.pedestrians", *_in(0, 40)),
+    ("environment.shadow_map_px", *_in(256, 8192, "px")),
+    ("environment.texture_px", *_in(256, 4096, "px")),
     ("environment.texture_px", lambda v: v % 64 == 0, "must be a multiple of 64 (8 x 8 atlas cells)"),
-    ("flight.chase.standoff_distance_m", lambda v: v >= 0, "must be >= 0"),
-    ("flight.chase.standoff_height_m", lambda v: v > 1, "must be > 1 m"),
-    ("flight.chase.orbit_radius_m", lambda v: v > 1, "must be > 1 m"),
-    ("flight.chase.min_speed_for_heading_mps", lambda v: v >= 0, "must be >= 0"),
-    ("flight.chase.heading_blend_per_s", lambda v: v > 0, "must be positive"),
-    ("flight.chase.height_profile", lambda v: all(h > 1 for _, h in v) and all(b[0] > a[0] for a, b in zip(v, v[1:])),
-     "needs increasing times and heights > 1 m"),
-    ("flight.estimator.accel_noise", lambda v: v > 0, "must be positive"),
-    ("flight.estimator.meas_std_m", lambda v: v > 0, "must be positive"),
-    ("flight.estimator.meas_std_per_m", lambda v: v >= 0, "must be >= 0"),
-    ("flight.confidence.psrm_full", lambda v: v > 0, "must be positive"),
-    ("flight.loss.min_confidence", lambda v: 0 <= v <= 1, "must be in [0, 1]"),
-    ("flight.loss.recover_confidence", lambda v: 0 <= v <= 1, "must be in [0, 1]"),
-    ("flight.loss.lost_after_s", lambda v: v > 0, "must be positive"),
-    ("flight.loss.recover_after_s", lambda v: v >= 0, "must be >= 0"),
-    ("flight.loss.gate_chi2", lambda v: v > 0, "must be positive"),
-    ("flight.loss.max_range_m", lambda v: v > 0, "must be positive"),
-    ("flight.loss.size_ratio_max", lambda v: v >= 1, "must be >= 1"),
-    ("flight.loss.recover_gate_m", lambda v: v > 0, "must be positive"),
-    ("flight.search.climb_m", lambda v: 0 <= v <= 50, "must be in [0, 50] m"),
-    ("flight.search.scan_amplitude_deg", lambda v: 0 <= v <= 180, "must be in [0, 180] deg"),
-    ("flight.search.scan_period_s", lambda v: v > 0, "must be positive"),
-    ("flight.safety.min_height_m", lambda v: v >= 1, "must be >= 1 m"),
-    ("flight.safety.building_margin_m", lambda v: v >= 0, "must be >= 0"),
-    ("flight.safety.lookahead_s", lambda v: v >= 0, "must be >= 0"),
-    ("flight.safety.geofence_margin_m", lambda v: v >= 0, "must be >= 0"),
-    ("flight.safety.max_speed_mps", lambda v: v > 0, "must be positive"),
-    ("flight.safety.max_accel_mps2", lambda v: v > 0, "must be positive"),
-    ("flight.vehicle.max_speed_mps", lambda v: v > 0, "must be positive"),
-    ("flight.vehicle.max_tilt_deg", lambda v: 0 < v < 80, "must be in (0, 80) deg"),
-    ("flight.vehicle.thrust_headroom", lambda v: 0.3 <= v <= 1, "must be in [0.3, 1]"),
-    ("flight.gimbal.max_rate_dps", lambda v: v > 0, "must be positive"),
-    ("disturbances.mount_stiffness_nm_per_rad", lambda v: v > 0, "must be positive"),
-    ("disturbances.mount_damping_nms", lambda v: v >= 0, "must be >= 0"),
-    ("disturbances.imbalance_gmm", lambda v: 0 <= v <= 1000, "must be in [0, 1000] g mm"),
-    ("disturbances.harmonics", lambda v: len(v) >= 1 and all(a >= 0 for a in v), "needs >= 1 amplitude >= 0"),
-    ("disturbances.hover_rotor_rpm", lambda v: 500 <= v <= 30000, "must be in [500, 30000] rpm"),
-    ("disturbances.gust_std_mps", lambda v: v >= 0, "must be >= 0"),
-    ("disturbances.gust_tau_s", lambda v: v > 0, "must be positive"),
-    ("disturbances.blur_subframes", lambda v: 1 <= v <= 32, "must be in [1, 32]"),
-    ("disturbances.exposure_ms", lambda v: 0 < v <= 100, "must be in (0, 100] ms"),
-    ("disturbances.sensor_noise_std", lambda v: 0 <= v <= 100, "must be in [0, 100]"),
-    ("disturbances.exposure_gain", lambda v: 0.05 <= v <= 10, "must be in [0.05, 10]"),
+    ("environment.sun_elevation_deg", *_in(5, 90, "deg")),
+    ("environment.sun_azimuth_deg", *_in(-360, 360, "deg")),
+    ("environment.light_change_period_s", lambda v: v == 0 or 1 <= v <= MAX_DURATION_S,
+     f"must be 0 (off) or in [1, {MAX_DURATION_S:g}] s"),
+    ("environment.light_change_amplitude", *_in(0, 1)),
+    ("environment.ambient", *_in(0, 1)),
+    ("environment.sun_intensity", *_in(0, 2)),
+    ("environment.sky_brightness", *_in(0, 1)),
+    ("environment.haze", *_in(0, 1)),
+    ("environment.visibility_m", lambda v: v == 0 or 50 <= v <= 100000, "must be 0 (off) or in [50, 100000] m"),
+    ("disturbances.mount_stiffness_nm_per_rad", *_in(0, 10_000, "N m/rad", **_POSITIVE)),
+    ("disturbances.mount_damping_nms", *_in(0, 10, "N m s/rad")),
+    ("disturbances.imbalance_gmm", *_in(0, 1000, "g mm")),
+    ("disturbances.harmonics", lambda v: 1 <= len(v) <= 8 and all(0 <= a <= 10 for a in v),
+     "needs 1-8 relative amplitudes, each in [0, 10]"),
+    ("disturbances.hover_rotor_rpm", *_in(500, 30000, "rpm")),
+    ("disturbances.wind_mps", *_each(-MAX_WIND_MPS, MAX_WIND_MPS, "m/s")),
+    ("disturbances.gust_std_mps", *_in(0, 15, "m/s")),
+    ("disturbances.gust_tau_s", *_in(0.05, 600, "s")),
+    ("disturbances.blur_subframes", *_in(1, 32)),
+    ("disturbances.exposure_ms", *_in(0, 100, "ms", **_POSITIVE)),
+    ("disturbances.sensor_noise_std", *_in(0, 100)),
+    ("disturbances.exposure_gain", *_in(0.05, 10)),
     ("disturbances.jpeg_quality", lambda v: 0 <= v <= 100, "must be in [0, 100] (0 = off)"),
+    # the onboard autonomy: gains a real cascade could run with, limits a real airframe could reach
+    ("flight.vehicle.pos_kp", *_each(0, 20, "1/s", **_POSITIVE)),
+    ("flight.vehicle.vel_kp", *_each(0, 50, "1/s", **_POSITIVE)),
+    ("flight.vehicle.vel_ki", *_each(0, 50, "1/s^2")),
+    ("flight.vehicle.max_speed_mps", *_in(0, 50, "m/s", **_POSITIVE)),
+    ("flight.vehicle.max_climb_mps", *_in(0, 20, "m/s", **_POSITIVE)),
+    ("flight.vehicle.max_descent_mps", *_in(0, 20, "m/s", **_POSITIVE)),
+    ("flight.vehicle.max_accel_mps2", *_in(0, 50, "m/s^2", **_POSITIVE)),
+    ("flight.vehicle.thrust_headroom", *_in(0.3, 1)),
+    ("flight.vehicle.max_tilt_deg", *_in(0, 80, "deg", lo_open=True, hi_open=True)),
+    ("flight.vehicle.att_kp", *_each(0, 50, "1/s", **_POSITIVE)),
+    ("flight.vehicle.rate_kp", *_each(0, 200, "1/s", **_POSITIVE)),
+    ("flight.vehicle.rate_ki", *_each(0, 200, "1/s^2")),
+    ("flight.vehicle.rate_kd", *_each(0, 10)),
+    ("flight.vehicle.max_rate_dps", *_each(0, 2000, "deg/s", **_POSITIVE)),
+    ("flight.gimbal.kp", *_in(0, 100, "1/s", **_POSITIVE)),
+    ("flight.gimbal.ki", *_in(0, 100, "1/s^2")),
+    ("flight.gimbal.kd", *_in(0, 10)),
+    ("flight.gimbal.derivative_tau_s", *_in(0, 1, "s", **_POSITIVE)),
+    ("flight.gimbal.max_rate_dps", *_in(0, 2000, "deg/s", **_POSITIVE)),
+    ("flight.gimbal.integral_limit_dps", *_in(0, 2000, "deg/s")),
+    ("flight.chase.standoff_distance_m", *_in(0, 200, "m")),
+    ("flight.chase.standoff_height_m", *_in(1, MAX_ALTITUDE_M, "m", **_POSITIVE)),
+    ("flight.chase.orbit_radius_m", *_in(1, 200, "m", **_POSITIVE)),
+    ("flight.chase.orbit_rate_dps", *_in(-180, 180, "deg/s")),
+    ("flight.chase.min_speed_for_heading_mps", *_in(0, 10, "m/s")),
+    ("flight.chase.heading_blend_per_s", *_in(0, 100, "1/s", **_POSITIVE)),
+    ("flight.chase.height_profile", *_knots(MAX_DURATION_S, 1.000001, MAX_ALTITUDE_M, "m", "height",
+                                            allow_empty=True)),
+    ("flight.estimator.accel_noise", *_in(0, 1000, "(m/s^2)^2 s", **_POSITIVE)),
+    ("flight.estimator.meas_std_m", *_in(0, 100, "m", **_POSITIVE)),
+    ("flight.estimator.meas_std_per_m", *_in(0, 1, "m per m")),
+    ("flight.confidence.psrm_floor", *_in(0, MAX_PSRM)),
+    ("flight.confidence.psrm_full", *_in(0, MAX_PSRM, **_POSITIVE)),
+    ("flight.confidence.siamese_floor", *_in(0, 1)),
+    ("flight.confidence.siamese_full", *_in(0, 1, **_POSITIVE)),
+    ("flight.loss.min_confidence", *_in(0, 1)),
+    ("flight.loss.lost_after_s", *_in(0, 60, "s", **_POSITIVE)),
+    ("flight.loss.clear_after_good", *_in(1, 1000)),
+    ("flight.loss.gate_chi2", *_in(0, 1000, **_POSITIVE)),
+    ("flight.loss.accel_window_s", *_in(0, 10, "s", **_POSITIVE)),
+    ("flight.loss.accel_slack_mps", *_in(0, 10, "m/s")),
+    ("flight.loss.max_range_m", *_in(0, 2000, "m", **_POSITIVE)),
+    ("flight.loss.size_ratio_max", *_in(1, 100)),
+    ("flight.loss.recover_confidence", *_in(0, 1)),
+    ("flight.loss.recover_after_s", *_in(0, 60, "s")),
+    ("flight.loss.candidate_gap_s", *_in(0, 10, "s", **_POSITIVE)),
+    ("flight.loss.recover_gate_m", *_in(0, 500, "m", **_POSITIVE)),
+    ("flight.search.climb_m", *_in(0, 50, "m")),
+    ("flight.search.scan_amplitude_deg", *_in(0, 180, "deg")),
+    ("flight.search.scan_period_s", *_in(0, 120, "s", **_POSITIVE)),
+    ("flight.search.scan_tilt_offset_deg", *_in(-90, 90, "deg")),
+    ("flight.safety.min_height_m", *_in(1, 100, "m")),
+    ("flight.safety.building_margin_m", *_in(0, 50, "m")),
+    ("flight.safety.lookahead_s", *_in(0, 10, "s")),
+    ("flight.safety.climb_first_tolerance_m", *_in(0, 50, "m")),
+    ("flight.safety.geofence_margin_m", *_in(0, 100, "m")),
+    ("flight.safety.max_height_m", *_in(1, MAX_ALTITUDE_M, "m")),
+    ("flight.safety.max_speed_mps", *_in(0, 50, "m/s", **_POSITIVE)),
+    ("flight.safety.max_accel_mps2", *_in(0, 50, "m/s^2", **_POSITIVE)),
+    ("flight.safety.target_margin_m", *_in(0, 100, "m")),
+    *((f"flight.prior.{kind}.{key}", *rng) for kind in ("car", "person", "drone") for key, rng in (
+        ("size_m", _in(0, 50, "m", **_POSITIVE)),
+        ("min_size_m", _in(0, 50, "m", **_POSITIVE)),
+        ("centre_height_m", _in(0, 10, "m")),
+        ("max_speed_mps", _in(0, MAX_SPEED_MPS, "m/s", **_POSITIVE)),
+        ("max_accel_mps2", _in(0, 100, "m/s^2", **_POSITIVE)))),
 )
 
 
@@ -235,8 +319,10 @@ def validate(cfg: SceneConfig, source: str) -> SceneConfig:
     if abs(steps - round(steps)) > 1e-9:
         raise SceneError(f"{source}: latency_frames: {cfg.latency_frames} frames is {steps:g} control steps; "
                          f"it must be a whole number of control steps (multiples of {r.camera_hz / r.control_hz:g} frames)")
-    if cfg.flight.safety.min_height_m > cfg.flight.safety.max_height_m:
-        raise SceneError(f"{source}: flight.safety.min_height_m: above flight.safety.max_height_m")
+    if cfg.duration_s * r.camera_hz < 1:
+        raise SceneError(f"{source}: duration_s: {cfg.duration_s:g} s is shorter than one frame "
+                         f"({1 / r.camera_hz:.4g} s at camera_hz {r.camera_hz})")
+    _check_relations(cfg, source)
     dist = cfg.disturbances
     if dist.motion_blur == "subframes" and dist.exposure_ms / 1000.0 > 1.0 / r.camera_hz:
         raise SceneError(f"{source}: disturbances.exposure_ms: {dist.exposure_ms} ms exceeds the frame interval")
@@ -255,6 +341,72 @@ def validate(cfg: SceneConfig, source: str) -> SceneConfig:
     return cfg
 
 
+def _check_relations(cfg: SceneConfig, source: str) -> None:
+    """Checks between fields: each field alone is in range, but together they must describe something real."""
+    def refuse(path: str, message: str):
+        raise SceneError(f"{source}: {path}: {message}")
+
+    inertia = cfg.vehicle.inertia_kgm2
+    for i, axis in enumerate("xyz"):
+        if inertia[i] > inertia[i - 1] + inertia[i - 2] + 1e-12:
+            refuse("vehicle.inertia_kgm2", f"{inertia!r}: the {axis} moment exceeds the sum of the other two, which "
+                   "no rigid body has (principal moments obey the triangle inequality)")
+    safety = cfg.flight.safety
+    if safety.min_height_m > safety.max_height_m:
+        refuse("flight.safety.min_height_m", "above flight.safety.max_height_m")
+    half = cfg.environment.ground_half_extent_m
+    fence = half - safety.geofence_margin_m
+    if fence <= 0:
+        refuse("flight.safety.geofence_margin_m", f"{safety.geofence_margin_m:g} m leaves no room inside the town's "
+               f"ground (half side {half:g} m)")
+    x, y, z = cfg.vehicle.start_pos_m
+    if max(abs(x), abs(y)) > fence:
+        refuse("vehicle.start_pos_m", f"{cfg.vehicle.start_pos_m!r} is outside the geofence: x and y must be within "
+               f"+-{fence:g} m (the town's ground is +-{half:g} m, less flight.safety.geofence_margin_m "
+               f"{safety.geofence_margin_m:g} m)")
+    if not 0.5 < z <= safety.max_height_m:
+        refuse("vehicle.start_pos_m", f"{cfg.vehicle.start_pos_m!r}: the start height must be in (0.5, "
+               f"{safety.max_height_m:g}] m (above the ground, at most flight.safety.max_height_m)")
+    gimbal = cfg.gimbal
+    for name, start, (lo, hi) in (("start_pan_deg", gimbal.start_pan_deg, gimbal.pan_range_deg),
+                                  ("start_tilt_deg", gimbal.start_tilt_deg, gimbal.tilt_range_deg)):
+        if not lo <= start <= hi:
+            limits = name.replace("start_", "").replace("_deg", "_range_deg")
+            refuse(f"gimbal.{name}", f"{start:g} deg is outside gimbal.{limits} [{lo:g}, {hi:g}] deg")
+    conf = cfg.flight.confidence
+    for family, floor, full in (("psrm", conf.psrm_floor, conf.psrm_full),
+                                ("siamese", conf.siamese_floor, conf.siamese_full)):
+        if not floor < full:
+            refuse(f"flight.confidence.{family}_floor", f"{floor:g} must be below {family}_full {full:g} "
+                   "(the floor maps to confidence 0 and the full value to 1)")
+    for kind in ("car", "person", "drone"):
+        prior = cfg.flight.prior.of(kind)
+        if prior.min_size_m > prior.size_m:
+            refuse(f"flight.prior.{kind}.min_size_m", f"{prior.min_size_m:g} m exceeds size_m {prior.size_m:g} m")
+    traj = cfg.target.trajectory
+    outside = [w for w in traj.waypoints if max(abs(w[0]), abs(w[1])) > half]
+    if outside:
+        refuse("target.trajectory.waypoints", f"{list(outside[0])!r} is outside the town's ground (x and y within "
+               f"+-{half:g} m for environment.blocks {cfg.environment.blocks} of {cfg.environment.block_size_m:g} m)")
+
+
+def _nesting_depth(data) -> tuple[int, str]:
+    """How deep tables and arrays nest in parsed TOML, and the key path to the deepest point (iterative)."""
+    deepest, where = 0, ""
+    stack = [(data, 0, "")]
+    while stack:
+        node, depth, path = stack.pop()
+        if depth > deepest:
+            deepest, where = depth, path
+        if depth > MAX_NESTING:
+            break
+        if isinstance(node, dict):
+            stack.extend((v, depth + 1, f"{path}.{k}" if path else str(k)) for k, v in node.items())
+        elif isinstance(node, list):
+            stack.extend((v, depth + 1, f"{path}[{i}]") for i, v in enumerate(node))
+    return deepest, where
+
+
 def _set_path(data: dict, path: str, value, source: str) -> None:
     parts = path.split(".")
     node = data
@@ -268,6 +420,11 @@ def _set_path(data: dict, path: str, value, source: str) -> None:
 
 def scene_from_dict(data: dict, source: str, overrides: dict[str, Any] | None = None) -> SceneConfig:
     """Build and validate a scene from parsed TOML, applying dotted-path overrides first."""
+    depth, where = _nesting_depth(data)
+    if depth > MAX_NESTING:
+        shown = where if len(where) <= 60 else where[:60] + "..."
+        raise SceneError(f"{source}: {shown}: tables and arrays nest more than {MAX_NESTING} levels deep "
+                         "(the scene format needs 5)")
     data = copy.deepcopy(data)
     for path, value in (overrides or {}).items():
         _set_path(data, path, value, source)
@@ -334,6 +491,9 @@ def _parse_toml(path: Path) -> dict:
         return tomllib.loads(read_toml_text(path))
     except tomllib.TOMLDecodeError as exc:
         raise SceneError(f"{path}: invalid TOML: {exc}") from None
+    except RecursionError:  # tomllib parses nested arrays and inline tables recursively
+        raise SceneError(f"{path}: invalid TOML: arrays or inline tables nest too deep to parse "
+                         f"(the scene format needs 5 levels)") from None
 
 
 def list_scene_names() -> list[str]:

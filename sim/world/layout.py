@@ -6,9 +6,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from scenes.config import EnvironmentConfig
-
-GROUND_MARGIN_M = 45.0  # finely tiled grass beyond the outer ring road, m (coarser fields continue to the horizon)
+from scenes.config import GROUND_MARGIN_M, EnvironmentConfig  # noqa: F401  (GROUND_MARGIN_M: re-exported)
 SIDEWALK_M = 2.0  # sidewalk width beyond the kerb, m
 
 
@@ -120,7 +118,7 @@ def build_town(env: EnvironmentConfig, rng: np.random.Generator, props_rng: np.r
     """
     span = env.blocks * env.block_size_m
     lines = -span / 2 + env.block_size_m * np.arange(env.blocks + 1)
-    town = Town(road_lines=lines, road_width=env.road_width_m, half_extent=span / 2 + GROUND_MARGIN_M)
+    town = Town(road_lines=lines, road_width=env.road_width_m, half_extent=env.ground_half_extent_m)
     setback = env.road_width_m / 2 + 3.0  # sidewalk and verge
     for bi in range(env.blocks):
         for bj in range(env.blocks):

@@ -1,5 +1,6 @@
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -53,6 +54,14 @@ def test_overrides_by_key_path():
     assert cfg.camera.width == 320 and cfg.environment.trees == 3
     with pytest.raises(SceneError, match="camera.zoom: unknown key"):
         load_scene("chase_car", {"camera.zoom": 2})
+
+
+def test_a_partial_prior_table_keeps_the_kinds_other_values():
+    default = load_scene("chase_car").flight.prior.car
+    car = load_scene("chase_car", {"flight.prior.car.size_m": 5.0}).flight.prior.car
+    assert car.size_m == 5.0 and default.size_m != 5.0
+    assert (car.min_size_m, car.max_speed_mps, car.max_accel_mps2) == \
+        (default.min_size_m, default.max_speed_mps, default.max_accel_mps2)
 
 
 def test_cli_bad_scene_exits_2_with_one_line(tmp_path):
@@ -130,3 +139,96 @@ def test_unreadable_scene_path_is_a_scene_error(tmp_path):
     (tmp_path / "d.toml").mkdir()
     with pytest.raises(SceneError, match=r"d\.toml: scene not found"):
         load_scene(tmp_path / "d.toml")
+
+
+# ---- every number has a range a real vehicle, camera, town or tracker could have ------------------------------
+
+def _numeric_fields(cls=SceneConfig, prefix=""):
+    """(key path, type, default) of every number or vector of numbers a scene can set."""
+    import dataclasses
+    import typing
+
+    hints = typing.get_type_hints(cls)
+    for f in dataclasses.fields(cls):
+        tp, path = hints[f.name], prefix + f.name
+        if dataclasses.is_dataclass(tp):
+            yield from _numeric_fields(tp, path + ".")
+        elif tp in (int, float) or typing.get_origin(tp) is tuple:
+            yield path, tp
+
+
+def test_every_number_has_a_range():
+    from scenes.loader import _RANGES
+
+    covered = {path for path, _, _ in _RANGES}
+    missing = [path for path, _ in _numeric_fields() if path not in covered]
+    assert not missing, f"numbers without a range in scenes.loader._RANGES: {missing}"
+
+
+def _far(tp, sign: int):
+    """A value of ``tp``'s shape far outside any physical range (sign +1 or -1)."""
+    import typing
+
+    big_int, big = sign * 2**64, sign * 1e12
+    if tp is int:
+        return big_int
+    if tp is float:
+        return big
+    args = typing.get_args(tp)
+    if len(args) == 2 and args[1] is Ellipsis:  # variable length: one entry, itself far out
+        inner = typing.get_args(args[0])
+        return [[0.0] + [big] * (len(inner) - 1)] * 2 if inner else [big]
+    return [big] * len(args)
+
+
+@pytest.mark.parametrize("sign", [1, -1])
+def test_every_number_is_bounded_on_both_sides(sign):
+    accepted = []
+    for path, tp in _numeric_fields():
+        value = _far(tp, sign)
+        try:
+            load_scene("chase_car", {path: value})
+        except SceneError as exc:
+            assert f": {path}" in str(exc) or f"{path}[" in str(exc), (path, str(exc))
+        else:
+            accepted.append(path)
+    assert not accepted, f"accepted far out of range: {accepted}"
+
+
+_CHASE = str(Path(__file__).resolve().parents[2] / "scenes" / "chase_car.toml")
+
+
+@pytest.mark.parametrize("overrides,match", [
+    ({"vehicle.inertia_kgm2": [1e-300, 1e-300, 1e-300]}, r"vehicle\.inertia_kgm2: .* each must be in \[1e-05, 10\]"),
+    ({"vehicle.inertia_kgm2": [0.01, 0.01, 0.05]}, r"vehicle\.inertia_kgm2: .*z moment exceeds the sum of the other two"),
+    ({"flight.confidence.psrm_floor": 5.0, "flight.confidence.psrm_full": 5.0},
+     r"flight\.confidence\.psrm_floor: 5 must be below psrm_full 5"),
+    ({"flight.confidence.psrm_floor": 12.0}, r"flight\.confidence\.psrm_floor: 12 must be below psrm_full 10"),
+    ({"flight.confidence.siamese_floor": 0.995}, r"flight\.confidence\.siamese_floor: 0\.995 must be below"),
+    ({"vehicle.start_pos_m": [1e6, 0.0, 12.0]}, r"vehicle\.start_pos_m: .* each must be in \[-10000, 10000\] m"),
+    ({"vehicle.start_pos_m": [200.0, 0.0, 12.0]}, r"vehicle\.start_pos_m: .* outside the geofence: .* \+-100 m"),
+    ({"vehicle.start_pos_m": [0.0, 0.0, 90.0]}, r"vehicle\.start_pos_m: .* start height must be in \(0\.5, 80\] m"),
+    ({"flight.safety.geofence_margin_m": 100.0, "environment.blocks": 1, "environment.block_size_m": 15.0},
+     r"flight\.safety\.geofence_margin_m: 100 m leaves no room"),
+    ({"gimbal.start_tilt_deg": 95.0}, r"gimbal\.start_tilt_deg: 95\.0 must be in \[-90, 90\] deg"),
+    ({"gimbal.start_tilt_deg": 60.0, "gimbal.tilt_range_deg": [-20.0, 45.0]},
+     r"gimbal\.start_tilt_deg: 60 deg is outside gimbal\.tilt_range_deg \[-20, 45\]"),
+    ({"flight.prior.car.min_size_m": 5.0}, r"flight\.prior\.car\.min_size_m: 5 m exceeds size_m 4\.4 m"),
+    ({"target.trajectory.waypoints": [[0.0, 0.0], [500.0, 0.0]]},
+     r"target\.trajectory\.waypoints: \[500\.0, 0\.0\] is outside the town's ground"),
+    ({"duration_s": 0.01}, r"duration_s: 0\.01 s is shorter than one frame \(0\.03333 s at camera_hz 30\)"),
+])
+def test_values_that_no_real_scene_has(overrides, match):
+    with pytest.raises(SceneError, match=match) as exc:
+        load_scene(_CHASE, overrides)
+    assert str(exc.value).startswith(f"{_CHASE}: ")
+
+
+@pytest.mark.parametrize("text", ["a = " + "[" * 500 + "]" * 500 + "\n",  # tomllib itself recurses too deep
+                                  "a = " + "[" * 40 + "]" * 40 + "\n",  # parses, but nests far beyond any scene
+                                  "a" + ".a" * 2000 + " = 1\n"])  # dotted keys parse flat, then nest 2001 tables
+def test_deeply_nested_files_are_refused(tmp_path, text):
+    p = _write(tmp_path, text)
+    with pytest.raises(SceneError, match=r"nest .*deep") as exc:
+        load_scene(p)
+    assert str(exc.value).startswith(f"{p}: ") and len(str(exc.value)) < 300

@@ -11,12 +11,12 @@ from __future__ import annotations
 import hashlib
 import io
 import os
-import urllib.request
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 
+from .download import fetch_bytes
 from .errors import AssetError
 
 CN_TABLE_ENV = "UAVTRACK_CN_TABLE"
@@ -26,6 +26,13 @@ CN_TABLE_URL = (
 )
 # SHA-256 of the table as little-endian float32, C order, shape (32768, 10).
 CN_TABLE_SHA256 = "b40dfd1fbad9fc9df474d9854f75d4f18984446a719c5d224c8a90105f405142"
+FETCH_COMMAND = "uavtrack assets fetch cn"
+# The most CNnorm.mat can be: the table as uncompressed float64 plus room for the MAT headers, bytes.
+CN_MAT_MAX_BYTES = CN_TABLE_SHAPE[0] * CN_TABLE_SHAPE[1] * 8 + 65536
+# CNnorm's rows are the 11 colour-name probabilities of each RGB bin, centred and projected onto the 10-D
+# subspace orthogonal to (1, ..., 1) (an orthonormal basis), so |row|^2 = |p|^2 - 1/11, in [0, 10/11].
+CN_ROW_NORM_MAX = (10 / 11) ** 0.5
+CN_COLUMN_STD_MIN = 0.01  # each of the 10 features varies across the bins (0.063 the least in CNnorm)
 
 
 def cache_root() -> Path:
@@ -64,6 +71,49 @@ def find_cn_table(path: str | os.PathLike | None = None) -> Path | None:
     return locate_asset(path, CN_TABLE_ENV, cache_path(), Path.exists)
 
 
+def check_cn_table(table: np.ndarray, source: str) -> np.ndarray:
+    """Check a table's content, not only its shape: finite, each row a projected distribution, not degenerate.
+
+    Parameters
+    ----------
+    table : ndarray, shape (32768, 10)
+    source : str
+        Where it came from, for the message.
+
+    Returns
+    -------
+    ndarray, shape (32768, 10), float32, C-contiguous
+
+    Raises
+    ------
+    AssetError
+        NaN or infinite values, a row longer than a centred 11-name distribution can be, or a feature
+        that does not vary (an all-zero or constant table).
+    """
+    table = np.asarray(table)
+    if table.shape != CN_TABLE_SHAPE or not np.issubdtype(table.dtype, np.floating):
+        raise AssetError(f"Color Names table {source} has shape {table.shape} and dtype {table.dtype}, "
+                         f"expected {CN_TABLE_SHAPE} float")
+    table = np.ascontiguousarray(table, dtype=np.float32)
+    bad = ~np.isfinite(table).all(axis=1)
+    if bad.any():
+        raise AssetError(f"Color Names table {source} holds NaN or infinite values ({int(bad.sum())} of "
+                         f"{table.shape[0]} rows, the first at row {int(np.argmax(bad))}); {_REFETCH}")
+    norms = np.sqrt(np.einsum("ij,ij->i", table, table, dtype=np.float64))
+    if norms.max() > CN_ROW_NORM_MAX * (1 + 1e-4):
+        row = int(np.argmax(norms))
+        raise AssetError(f"Color Names table {source}: row {row} has length {norms[row]:.4g}, more than the "
+                         f"{CN_ROW_NORM_MAX:.4g} of a centred 11-name distribution (not a CNnorm table); {_REFETCH}")
+    spread = table.std(axis=0, dtype=np.float64)
+    if spread.min() < CN_COLUMN_STD_MIN:
+        raise AssetError(f"Color Names table {source}: feature {int(np.argmin(spread))} does not vary across the "
+                         f"colours (standard deviation {spread.min():.3g}; all-zero or constant table); {_REFETCH}")
+    return table
+
+
+_REFETCH = f"replace it with '{FETCH_COMMAND}'"
+
+
 def load_cn_table(path: str | os.PathLike) -> np.ndarray:
     """Load and check a CNnorm table.
 
@@ -78,14 +128,13 @@ def load_cn_table(path: str | os.PathLike) -> np.ndarray:
     """
     p = Path(path)
     if not p.is_file():
-        raise AssetError(f"Color Names table not found: {p} (set {CN_TABLE_ENV} or run 'uavtrack assets fetch')")
+        raise AssetError(f"Color Names table not found: {p} (fetch it with '{FETCH_COMMAND}', or set {CN_TABLE_ENV} "
+                         "to a CNnorm .npy file)")
     try:
         table = np.load(p, allow_pickle=False)
-    except (ValueError, OSError) as exc:
+    except (ValueError, OSError, EOFError) as exc:
         raise AssetError(f"Color Names table {p} is not a readable .npy file: {exc}") from None
-    if table.shape != CN_TABLE_SHAPE or not np.issubdtype(table.dtype, np.floating):
-        raise AssetError(f"Color Names table {p} has shape {table.shape} and dtype {table.dtype}, expected {CN_TABLE_SHAPE} float")
-    return np.ascontiguousarray(table, dtype=np.float32)
+    return check_cn_table(table, str(p))
 
 
 def table_from_mat(data: bytes) -> np.ndarray:
@@ -109,7 +158,7 @@ def fetch_cn_table(dest: str | os.PathLike | None = None, url: str = CN_TABLE_UR
     Parameters
     ----------
     dest : path-like, optional
-        Destination file; defaults to :func:`cache_path`.
+        Destination file (an existing folder receives ``cn_table.npy``); defaults to :func:`cache_path`.
     url : str
         Source of ``CNnorm.mat`` (``file://`` URLs work too).
     expected_sha256 : str
@@ -123,19 +172,21 @@ def fetch_cn_table(dest: str | os.PathLike | None = None, url: str = CN_TABLE_UR
         Where the verified table was written.
     """
     target = Path(dest) if dest is not None else cache_path()
-    try:
-        with urllib.request.urlopen(url, timeout=timeout_s) as response:
-            data = response.read()
-    except OSError as exc:
-        raise AssetError(f"cannot download the Color Names table from {url}: {exc}") from None
+    if target.is_dir():
+        target = target / cache_path().name
+    data = fetch_bytes(url, CN_MAT_MAX_BYTES, "the Color Names table", timeout_s=timeout_s)
     table = table_from_mat(data)
     digest = table_digest(table)
     if digest != expected_sha256:
         raise AssetError(f"Color Names table from {url} has SHA-256 {digest}, expected {expected_sha256}; nothing stored")
+    check_cn_table(table, url)
     target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = target.with_suffix(f".{os.getpid()}.tmp.npy")  # per process: sweep workers may fetch at once
-    np.save(tmp, table)
-    os.replace(tmp, target)
+    tmp = target.with_name(f"{target.name}.{os.getpid()}.tmp.npy")  # per process: sweep workers may fetch at once
+    try:
+        np.save(tmp, table)
+        os.replace(tmp, target)
+    finally:
+        tmp.unlink(missing_ok=True)  # a failed write or rename leaves no partial file behind
     return target
 
 
@@ -165,5 +216,6 @@ def auto_cn_table(timeout_s: float = 20.0) -> tuple[np.ndarray | None, str | Non
     try:
         return load_cn_table(fetch_cn_table(url=CN_TABLE_URL, timeout_s=timeout_s)), None
     except AssetError as exc:
-        _AUTO_FETCH_ERROR.append(f"not configured, not cached and not downloadable: {exc}")
+        _AUTO_FETCH_ERROR.append(f"not found ({CN_TABLE_ENV} is unset and {cache_path()} does not exist) and not "
+                                 f"downloadable ({exc})")
         return None, _AUTO_FETCH_ERROR[0]

@@ -8,7 +8,7 @@ import warnings
 import numpy as np
 from scipy import fft as sfft
 
-from .color_names import CN_TABLE_ENV, auto_cn_table, load_cn_table
+from .color_names import CN_TABLE_ENV, FETCH_COMMAND, auto_cn_table, check_cn_table, load_cn_table
 from .errors import AssetWarning
 from .features import FeatureExtractor, FeatureLayout
 from .frames import FrameGuard, check_box
@@ -27,8 +27,9 @@ def _warn_cn_missing(reason: str) -> None:
     """One warning per process, one line: the run goes on without Color Names."""
     global _CN_MISSING_WARNED
     if not _CN_MISSING_WARNED:
-        warnings.warn(f"Color Names table {reason}; CPCF runs on gray + fHOG "
-                      f"(set {CN_TABLE_ENV} or run 'uavtrack assets fetch')", AssetWarning, stacklevel=4)
+        warnings.warn(f"Color Names table {reason}; CPCF runs on gray + fHOG, which loses the target far more "
+                      f"often. Fetch the table with: {FETCH_COMMAND} (or set {CN_TABLE_ENV} to a CNnorm .npy)",
+                      AssetWarning, stacklevel=4)
         _CN_MISSING_WARNED = True
 
 
@@ -43,7 +44,7 @@ def resolve_cn_table(cn_table) -> np.ndarray | None:
     if cn_table is None:
         return None
     if isinstance(cn_table, np.ndarray):
-        return np.ascontiguousarray(cn_table, dtype=np.float32)
+        return check_cn_table(cn_table, "passed as an array")
     if isinstance(cn_table, str) and cn_table == "auto":
         table, reason = auto_cn_table()
         if table is None:

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import hashlib
 import os
-import urllib.request
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -20,6 +19,7 @@ from pathlib import Path
 import cv2
 
 from .color_names import cache_root, locate_asset
+from .download import check_url, fetch_bytes
 from .errors import AssetError, TrackerUnavailableError
 from .opencv_peers import OpenCVTracker
 
@@ -130,25 +130,24 @@ def fetch_weights(dest: str | os.PathLike | None = None, url: str | None = None,
     """
     target = Path(dest) if dest is not None else cache_dir()
     url = NANOTRACK_URL if url is None else url
-    opener = urllib.request.urlopen if opener is None else opener
+    check_url(url, "NanoTrack weights")
     for wf in WEIGHT_FILES:
         path = target / wf.name
         if path.is_file() and path.stat().st_size == wf.size and file_digest(path) == wf.sha256:
             continue
         source = f"{url.rstrip('/')}/{wf.name}"
-        try:
-            with opener(source, timeout=timeout_s) as response:
-                data = response.read()
-        except OSError as exc:
-            raise AssetError(f"cannot download NanoTrack weights from {source}: {exc}") from None
+        data = fetch_bytes(source, wf.size, "NanoTrack weights", timeout_s=timeout_s, opener=opener)
         digest = hashlib.sha256(data).hexdigest()
         if digest != wf.sha256:
             raise AssetError(f"NanoTrack weights from {source} have SHA-256 {digest}, expected {wf.sha256}; "
                              f"nothing stored")
         target.mkdir(parents=True, exist_ok=True)
         tmp = path.with_suffix(f".{os.getpid()}.part")  # per process: sweep workers may fetch at once
-        tmp.write_bytes(data)
-        os.replace(tmp, path)
+        try:
+            tmp.write_bytes(data)
+            os.replace(tmp, path)
+        finally:
+            tmp.unlink(missing_ok=True)  # a failed write or rename leaves no partial file behind
     return target
 
 

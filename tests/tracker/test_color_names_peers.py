@@ -128,3 +128,82 @@ def test_cli_offline_prints_one_warning_line_and_records_the_features(tmp_path):
     lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
     assert len(lines) == 1 and lines[0].startswith("uavtrack bench: warning: Color Names table"), proc.stderr
     assert json.loads((tmp_path / "out" / "metrics.json").read_text())["cpcf"]["features"] == ["gray", "fhog"]
+
+
+# ---- the table's content, bounded downloads ---------------------------------------------------------------------
+
+@pytest.mark.parametrize("make,match", [
+    (lambda t: np.full_like(t, np.nan), r"holds NaN or infinite values \(32768 of 32768 rows, the first at row 0\)"),
+    (lambda t: np.where(np.arange(len(t))[:, None] == 77, np.inf, t), r"NaN or infinite values \(1 of .* row 77\)"),
+    (lambda t: np.zeros_like(t), r"feature 0 does not vary .*all-zero or constant table"),
+    (lambda t: np.full_like(t, 0.1), r"does not vary"),
+    (lambda t: t * 2, r"row \d+ has length 1\.9\d*, more than the 0\.9535 of a centred 11-name distribution"),
+])
+def test_a_table_whose_content_is_not_cnnorm_is_refused(tmp_path, cn_table_path, make, match):
+    bad = make(np.load(cn_table_path)).astype(np.float32)
+    p = tmp_path / "t.npy"
+    np.save(p, bad)
+    with pytest.raises(AssetError, match=match) as exc:
+        load_cn_table(p)
+    assert str(p) in str(exc.value) and "uavtrack assets fetch cn" in str(exc.value)
+    with pytest.raises(AssetError, match=match):
+        create_tracker("cpcf", cn_table=bad)  # an array is checked the same way: it never runs with features "cn"
+
+
+def test_the_shared_table_rows_are_projected_distributions(cn_table_path):
+    table = color_names.check_cn_table(np.load(cn_table_path), "shared")
+    norms = np.linalg.norm(table.astype(np.float64), axis=1)
+    # pure colour names sit exactly on the bound: |e_i - 1/11|^2 = 10/11
+    assert norms.max() == pytest.approx(color_names.CN_ROW_NORM_MAX, abs=1e-6) and norms.min() > 0.2
+
+
+def test_fetch_caps_the_download_at_the_table_size(tmp_path):
+    dest = tmp_path / "cn.npy"
+    with pytest.raises(AssetError, match=r"file:///dev/zero: more than the 2686976 bytes it can be"):
+        fetch_cn_table(dest, url="file:///dev/zero")
+    assert not dest.exists()
+
+
+@pytest.mark.parametrize("url", ["notaurl", "http://[::1", "ftp://host/x.mat", "http://host:port/x"])
+def test_fetch_refuses_what_is_not_a_url(tmp_path, url):
+    with pytest.raises(AssetError, match="is not a URL"):
+        fetch_cn_table(tmp_path / "cn.npy", url=url)
+
+
+def test_fetch_into_an_existing_folder_stores_the_table_there_and_leaves_no_temporary(tmp_path, cn_table_path):
+    mat = tmp_path / "CNnorm.mat"
+    savemat(mat, {"CNnorm": np.load(cn_table_path).astype(np.float64)})
+    folder = tmp_path / "assets"
+    folder.mkdir()
+    assert fetch_cn_table(folder, url=mat.as_uri()) == folder / "cn_table.npy"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["CNnorm.mat", "assets"]
+    assert [p.name for p in folder.iterdir()] == ["cn_table.npy"]
+
+
+def test_a_failed_store_leaves_no_temporary(tmp_path, cn_table_path, monkeypatch):
+    mat = tmp_path / "CNnorm.mat"
+    savemat(mat, {"CNnorm": np.load(cn_table_path).astype(np.float64)})
+
+    def refuse(src, dst):
+        raise OSError(28, "No space left on device", str(dst))
+
+    monkeypatch.setattr(color_names.os, "replace", refuse)
+    dest = tmp_path / "d" / "cn.npy"
+    with pytest.raises(OSError, match="No space left"):
+        fetch_cn_table(dest, url=mat.as_uri())
+    assert list((tmp_path / "d").iterdir()) == []
+
+
+@pytest.mark.parametrize("args,match", [
+    (["nanotrack", "--url", "notaurl"], "NanoTrack weights: 'notaurl' is not a URL"),
+    (["nanotrack", "--url", "http://[::1"], "NanoTrack weights: 'http://[::1' is not a URL"),
+    (["cn", "--url", "file:///dev/zero"], "more than the 2686976 bytes it can be; nothing stored"),
+    (["cn", "--url", "http://[::1"], "the Color Names table: 'http://[::1' is not a URL"),
+])
+def test_cli_fetch_bad_sources_are_one_line(tmp_path, capfd, args, match):
+    from sim.cli import main
+
+    assert main(["assets", "fetch", *args, "--dest", str(tmp_path / "d")]) == 2
+    err = capfd.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("uavtrack assets: error: ") and match in err, err
+    assert not (tmp_path / "d").exists()

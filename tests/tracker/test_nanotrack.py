@@ -2,6 +2,7 @@
 
 import io
 import shutil
+import urllib.request
 
 import numpy as np
 import pytest
@@ -46,7 +47,7 @@ def test_absent_and_offline_is_one_error_line(unconfigured, monkeypatch):
     def offline(url, timeout):
         raise OSError("no route to host")
 
-    monkeypatch.setattr(nanotrack.urllib.request, "urlopen", offline)
+    monkeypatch.setattr(urllib.request, "urlopen", offline)
     with pytest.raises(AssetError) as err:
         resolve_weights()
     message = str(err.value)
@@ -115,3 +116,13 @@ def test_tracks_a_moving_target_deterministically(nanotrack_dir, monkeypatch):
     np.testing.assert_array_equal(runs[0][0], runs[1][0])
     np.testing.assert_array_equal(runs[0][1], runs[1][1])
     assert tracker.deterministic
+
+
+def test_fetch_caps_each_file_at_its_pinned_size(unconfigured):
+    def endless(url, timeout):
+        return io.BytesIO(b"\0" * (BACKBONE.size + 10))
+
+    dest = unconfigured / "dest"
+    with pytest.raises(AssetError, match=f"more than the {BACKBONE.size} bytes it can be; nothing stored"):
+        fetch_weights(dest, url="https://example.invalid/models", opener=endless)
+    assert not dest.exists()

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import os
 import re
@@ -15,10 +16,49 @@ from pathlib import Path
 
 EXIT_BAD_INPUT = 2
 UAV123_ENV = "UAVTRACK_UAV123"
+DEFAULT_BIND = "127.0.0.1"  # --bind: the web viewer serves this machine only unless asked (sim.web_viewer)
 
 
 class CLIError(Exception):
     """A user error the CLI reports in one line."""
+
+
+class _OneLineParser(argparse.ArgumentParser):
+    """Usage errors as one line, ``uavtrack <command>: error: ...``, exit 2 (subcommands inherit the class)."""
+
+    def error(self, message: str):
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
+MAX_SHEET_TILES = 64  # render --contact-sheet: 16 rows of 4 tiles
+# --frames: an hour at the fastest camera rate a scene may have (scenes.loader: duration_s and camera_hz);
+# each command then checks it against the scene's own frame count
+MAX_FRAMES = 3600 * 1000
+
+
+def _frame_count(value: str) -> int:
+    """A frame count for ``--frames``: a whole number in [1, MAX_FRAMES] (``1e3`` is read as 1000)."""
+    try:
+        number = int(value)
+    except ValueError:
+        try:
+            as_float = float(value)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number of frames, got {value!r}") from None
+        if not (math.isfinite(as_float) and as_float.is_integer()):
+            raise argparse.ArgumentTypeError(f"expected a whole number of frames, got {value!r}") from None
+        number = int(as_float)
+    if not 1 <= number <= MAX_FRAMES:
+        raise argparse.ArgumentTypeError(f"must be in [1, {MAX_FRAMES}] frames, got {value}")
+    return number
+
+
+def _check_frames(frames: int | None, cfg, what: str = "--frames") -> None:
+    """Refuse more frames than the scene has (its duration times its camera rate)."""
+    total = int(round(cfg.duration_s * cfg.rates.camera_hz))
+    if frames is not None and frames > total:
+        raise CLIError(f"{what} {frames} is more than the scene's {total} frames ({cfg.duration_s:g} s at "
+                       f"{cfg.rates.camera_hz} Hz)")
 
 
 def _csv(value: str) -> list[str]:
@@ -99,29 +139,50 @@ def _cmd_export(args: argparse.Namespace) -> int:
     from scenes.loader import load_scene
     from sim.experiments.export import export_sequence
 
-    if args.frames is not None and args.frames < 1:
-        raise CLIError(f"--frames must be >= 1, got {args.frames}")
     cfg = load_scene(args.scene)
+    _check_frames(args.frames, cfg)
     _writable_folder(Path(args.out), "--out folder")
     path = export_sequence(cfg, Path(args.out), frames=args.frames, tracker=args.tracker)
     print(f"wrote a UAV123-layout sequence to {path}")
     return 0
 
 
+def _has_display() -> bool:
+    """Whether a native window can open here (always assumed off Linux)."""
+    return not sys.platform.startswith("linux") or bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
 def _cmd_view(args: argparse.Namespace) -> int:
-    import shutil
     import subprocess
+
+    from sim.web_viewer import WebViewerError, view_command, viewer_url
 
     target = Path(args.run_dir)
     rrd = target if target.suffix == ".rrd" else target / "run.rrd"
     if not rrd.is_file():
         raise CLIError(f"{rrd}: no rerun log (runs write run.rrd unless --no-rrd was given)")
-    exe = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
-    if not Path(exe).exists():
-        raise CLIError("the 'rerun' viewer is not installed (pip install 'rerun-sdk~=0.41.0')")
-    cmd = [exe, str(rrd)] + (["--web-viewer"] if args.web else [])
-    print(("serving " if args.web else "opening ") + str(rrd) + (" in the web viewer (Ctrl-C to stop)" if args.web else ""))
-    return subprocess.call(cmd)
+    if args.bind is not None and not args.web:
+        raise CLIError("--bind only applies with --web")
+    web_hint = f"serve it to a browser instead: uavtrack view {args.run_dir} --web"
+    if not args.web and not _has_display():
+        raise CLIError(f"no display for the native viewer ($DISPLAY and $WAYLAND_DISPLAY are unset); {web_hint}")
+    try:
+        cmd = view_command(rrd, args.bind or DEFAULT_BIND, args.web)
+    except WebViewerError as exc:
+        raise CLIError(str(exc)) from None
+    if args.web:
+        print(f"serving {rrd} at {viewer_url(args.bind or DEFAULT_BIND)} (Ctrl-C to stop)", flush=True)
+        return subprocess.call(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    print(f"opening {rrd}", flush=True)
+    with tempfile.TemporaryFile() as log:  # the viewer's own log stays out of the terminal unless it fails
+        code = subprocess.call(cmd, stdout=log, stderr=subprocess.STDOUT)
+        if code != 0:
+            log.seek(0)
+            text = re.sub(r"\x1b\[[0-9;]*m", "", log.read().decode(errors="replace"))
+            lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
+            last = f": {lines[-1][-200:]}" if lines else ""
+            raise CLIError(f"the native viewer exited with code {code}{last}; {web_hint}")
+    return 0
 
 
 def _cmd_assets_fetch(args: argparse.Namespace) -> int:
@@ -158,12 +219,14 @@ def _cmd_render(args: argparse.Namespace) -> int:
     from scenes.loader import load_scene
     from sim.experiments.render import contact_sheet, render_sequence
 
-    frames = args.frames if args.frames is not None else (8 if args.contact_sheet else 30)
-    if frames < 1:
-        raise CLIError(f"--frames must be >= 1, got {frames}")
     if args.contact_sheet and Path(args.contact_sheet).suffix.lower() != ".png":
         raise CLIError(f"--contact-sheet {args.contact_sheet}: the sheet is written as a .png file")
+    if args.contact_sheet and args.frames is not None and args.frames > MAX_SHEET_TILES:
+        raise CLIError(f"--frames {args.frames}: a contact sheet holds at most {MAX_SHEET_TILES} frames")
     cfg = load_scene(args.scene)
+    _check_frames(args.frames, cfg)
+    total = int(round(cfg.duration_s * cfg.rates.camera_hz))
+    frames = args.frames if args.frames is not None else min(8 if args.contact_sheet else 30, total)
     if args.contact_sheet:
         _writable_folder(Path(args.contact_sheet).resolve().parent, "--contact-sheet folder")
     else:
@@ -217,30 +280,68 @@ def _writable_folder(folder: Path, what: str) -> bool:
     return created
 
 
-def prepare_run_folder(out: Path, rrd: Path | None, overwrite: bool) -> bool:
-    """Check the output location before anything is simulated; returns whether ``out`` was created.
+def claim_default_run_dir(root: Path, scene_name: str, tracker: str, seed: int) -> Path:
+    """Create :func:`default_run_dir`'s folder exclusively (two runs started in the same second get two)."""
+    _writable_folder(root, "runs folder")
+    while True:
+        out = default_run_dir(root, scene_name, tracker, seed)
+        try:
+            out.mkdir()
+            return out
+        except FileExistsError:  # another run took that name between the check and the mkdir
+            continue
+        except OSError as exc:
+            raise CLIError(f"{out}: cannot create the run folder ({exc.strerror or exc})") from None
 
-    Refuses a path that is a file, cannot be created or written, or that holds
-    a previous run (unless ``overwrite``, which then removes the previous
-    run's files and nothing else).
+
+def prepare_run_folder(out: Path, rrd: Path | None, overwrite: bool):
+    """Check the output location before anything is simulated and take the folder for this run.
+
+    Refuses a path that is a file, cannot be created or written, that
+    another run is writing into, or that holds a previous run (unless
+    ``overwrite``, which then removes the previous run's files and nothing
+    else).
+
+    Returns
+    -------
+    created : bool
+        Whether ``out`` was created here.
+    lock : sim.run_folder.RunFolderLock
+        Held until released: a second run into ``out`` is refused meanwhile.
     """
+    from sim.run_folder import RunFolderBusy, RunFolderLock
+
     if rrd is not None and rrd.exists() and not rrd.is_file():
         raise CLIError(f"{rrd}: --rrd exists and is not a file")
-    previous = [out / f for f in RUN_FILES if (out / f).exists()]
-    if rrd is not None and rrd.exists() and rrd not in previous:
-        previous.append(rrd)
-    if previous and not overwrite:
-        raise CLIError(f"{out}: holds a previous run ({', '.join(p.name for p in previous)}); "
-                       "pass --overwrite to replace it or choose another --out")
+    if out.exists() and not out.is_dir():
+        raise CLIError(f"{out}: run folder must be a folder, but a file of that name exists")
     if rrd is not None and rrd.parent != out:
         _writable_folder(rrd.parent, "folder of --rrd")
     created = _writable_folder(out, "run folder")
-    for path in previous:
-        try:
-            path.unlink()
-        except OSError as exc:
-            raise CLIError(f"{path}: cannot remove the previous run's file ({exc.strerror or exc})") from None
-    return created
+    try:
+        lock = RunFolderLock(out)
+    except RunFolderBusy as exc:
+        raise CLIError(str(exc)) from None
+    except OSError as exc:
+        raise CLIError(f"{out}: cannot lock the run folder ({exc.strerror or exc})") from None
+    try:  # checked under the lock: a run that started a moment ago has written at least frames.csv by now
+        previous = [out / f for f in RUN_FILES if (out / f).exists()]
+        if rrd is not None and rrd.exists() and rrd not in previous:
+            previous.append(rrd)
+        if previous and not overwrite:
+            raise CLIError(f"{out}: holds a previous run ({', '.join(p.name for p in previous)}); "
+                           "pass --overwrite to replace it or choose another --out")
+        for path in previous:
+            try:
+                path.unlink()
+            except OSError as exc:
+                raise CLIError(f"{path}: cannot remove the previous run's file ({exc.strerror or exc})") from None
+    except BaseException:
+        if created and not any(out.iterdir()):
+            out.rmdir()
+        lock.release()
+        raise
+    return created, lock
 
 
 class StopSignals:
@@ -316,41 +417,74 @@ def _cmd_run(args: argparse.Namespace) -> int:
     with StopSignals() as stop:
         overrides = {"seed": args.seed} if args.seed is not None else {}
         cfg = load_scene(args.scene, overrides)
-        out = Path(args.out) if args.out else default_run_dir(Path("runs"), cfg.name, args.tracker, cfg.seed)
+        _check_run_length(args, cfg)
+        claimed = args.out is None
+        out = Path(args.out) if args.out else claim_default_run_dir(Path("runs"), cfg.name, args.tracker, cfg.seed)
         rrd = None if args.no_rrd else Path(args.rrd) if args.rrd else out / "run.rrd"
-        created = prepare_run_folder(out, rrd, args.overwrite)
         try:
-            return _fly(args, cfg, out, rrd, stop, resolve_scene_path(args.scene))
+            created, lock = prepare_run_folder(out, rrd, args.overwrite)
         except BaseException:
-            if created and out.is_dir() and not any(out.iterdir()):
-                out.rmdir()  # nothing was written: leave no empty run folder behind
+            if claimed and not any(out.iterdir()):
+                out.rmdir()
             raise
+        with lock:
+            try:
+                return _fly(args, cfg, out, rrd, stop, resolve_scene_path(args.scene))
+            except BaseException:
+                if (created or claimed) and out.is_dir() and not any(out.iterdir()):
+                    out.rmdir()  # nothing was written: leave no empty run folder behind
+                raise
+
+
+def _check_run_length(args: argparse.Namespace, cfg) -> None:
+    """Refuse a ``--duration`` (or a scene) shorter than one camera frame: it would simulate nothing."""
+    duration = args.duration if args.duration is not None else cfg.duration_s
+    hz = cfg.rates.camera_hz
+    if int(round(duration * hz)) < 1:
+        raise CLIError(f"--duration {duration:g} s is shorter than one frame ({1 / hz:.4g} s at camera_hz {hz}); "
+                       "nothing would be simulated")
 
 
 def _fly(args: argparse.Namespace, cfg, out: Path, rrd: Path | None, stop: StopSignals, scene_path: Path) -> int:
     """Build the loop, run it and write the summary into the prepared folder ``out``; returns the exit code."""
-    from tqdm import tqdm
-
-    from sim.loop.runner import ClosedLoop, RunOptions, write_summary
-    from tracker.errors import TrackerInputError
+    from sim.loop.runner import ClosedLoop, RunOptions
 
     options = RunOptions(tracker=args.tracker, duration_s=args.duration, realtime=args.realtime,
                          onboard_speed=args.onboard_speed if args.onboard_speed is not None else 1.0,
                          cn_table=args.cn_table or "auto")
-    try:
-        # the loop appends each finished frame to frames.csv: a killed run keeps them
-        loop = ClosedLoop(cfg, options, frames_csv=out / "frames.csv")
-    except KeyboardInterrupt:
-        print("uavtrack run: interrupted while building the scene; nothing was simulated", file=sys.stderr)
-        return stop.exit_code
-    stop.attach(loop)  # a signal that came during construction stops the run before its first frame
-    if rrd is not None or args.spawn or args.connect or args.serve_web:
+    with contextlib.ExitStack() as serving:
+        connect = args.connect
+        if args.serve_web:  # the rerun executable serves it, bound to --bind (the SDK's server takes no address)
+            from sim.web_viewer import WebViewerError, WebViewerServer
+
+            try:
+                server = serving.enter_context(WebViewerServer(args.bind or DEFAULT_BIND))
+            except WebViewerError as exc:
+                raise CLIError(str(exc)) from None
+            connect = server.grpc_url
+            print(f"web viewer: {server.url}", flush=True)
+        try:
+            # the loop appends each finished frame to frames.csv: a killed run keeps them
+            loop = ClosedLoop(cfg, options, frames_csv=out / "frames.csv")
+        except KeyboardInterrupt:
+            print("uavtrack run: interrupted while building the scene; nothing was simulated", file=sys.stderr)
+            return stop.exit_code
+        stop.attach(loop)  # a signal that came during construction stops the run before its first frame
+        return _fly_observed(args, cfg, out, loop, rrd, connect, stop, scene_path)
+
+
+def _fly_observed(args, cfg, out: Path, loop, rrd: Path | None, connect: str | None, stop: StopSignals,
+                  scene_path: Path) -> int:
+    """Attach the rerun log (if any), run the loop and report; returns the exit code."""
+    from tqdm import tqdm
+
+    from sim.loop.runner import write_summary
+    from tracker.errors import TrackerInputError
+
+    if rrd is not None or args.spawn or connect:
         from sim.rerun_log import RerunLogger, RerunSinks
 
-        loop.observer = RerunLogger(loop, RerunSinks(rrd_path=rrd, spawn=args.spawn, connect_url=args.connect,
-                                                     serve_web=args.serve_web))
-        if args.serve_web:
-            print("web viewer: http://127.0.0.1:9090/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A9876%2Fproxy", flush=True)
+        loop.observer = RerunLogger(loop, RerunSinks(rrd_path=rrd, spawn=args.spawn, connect_url=connect))
     duration = args.duration if args.duration is not None else cfg.duration_s
     n_frames = int(round(duration * cfg.rates.camera_hz))
     done = 0
@@ -370,7 +504,12 @@ def _fly(args: argparse.Namespace, cfg, out: Path, rrd: Path | None, stop: StopS
                 if frame == 0 else ""
             raise CLIError(f"{scene_path}: frame {frame} (t = {frame / cfg.rates.camera_hz:.3f} s): "
                            f"tracker {args.tracker}: {exc}{hint}") from None
-    summary = write_summary(record, out)
+    try:
+        summary = write_summary(record, out)
+    except OSError as exc:  # a full disk: say what is kept
+        stopped = f"; the run had stopped: {record.error}" if record.error else ""
+        raise CLIError(f"{exc.filename}: {exc.strerror or exc}: no summary written; the {len(record)} frames "
+                       f"recorded are kept in {out / 'frames.csv'}{stopped}") from None
     tr, cl, rt = summary["tracking"], summary["closed_loop"], summary["runtime"]
 
     def fmt(v, spec):
@@ -402,7 +541,7 @@ def _fly(args: argparse.Namespace, cfg, out: Path, rrd: Path | None, stop: StopS
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="uavtrack", description="UAV closed-loop visual tracking testbed")
+    parser = _OneLineParser(prog="uavtrack", description="UAV closed-loop visual tracking testbed")
     sub = parser.add_subparsers(dest="command", required=True)
 
     bench = sub.add_parser("bench", help="evaluate trackers on a UAV123-layout folder (OTB one-pass)")
@@ -431,7 +570,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--rrd", help="rerun log path (default RUN_DIR/run.rrd)")
     run.add_argument("--spawn", action="store_true", help="open a rerun viewer and stream to it")
     run.add_argument("--connect", metavar="URL", help="stream to a running rerun viewer, e.g. rerun+http://127.0.0.1:9876/proxy")
-    run.add_argument("--serve-web", action="store_true", help="serve the rerun web viewer on localhost and print its URL")
+    run.add_argument("--serve-web", action="store_true",
+                     help="serve the rerun web viewer (on 127.0.0.1 unless --bind) and print its URL")
+    run.add_argument("--bind", metavar="ADDRESS", default=None,
+                     help="with --serve-web: the address to listen on (default 127.0.0.1; 0.0.0.0 for every interface)")
     run.add_argument("--cn-table", help="Color Names .npy (default $UAVTRACK_CN_TABLE or the user cache)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(func=_cmd_run)
@@ -441,8 +583,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     render = sub.add_parser("render", help="render a scene's frames (with the ground-truth box unless --clean)")
     render.add_argument("scene", help="scene name or path to a .toml file")
-    render.add_argument("--frames", type=int, default=None,
-                        help="number of frames (default 30; 8 on a contact sheet)")
+    render.add_argument("--frames", type=_frame_count, default=None,
+                        help="number of frames (default 30; 8 on a contact sheet); at most the scene's")
     render.add_argument("--out", default="render_out", help="output folder")
     render.add_argument("--clean", action="store_true", help="frames without the truth overlay")
     render.add_argument("--contact-sheet", metavar="PNG",
@@ -463,13 +605,16 @@ def build_parser() -> argparse.ArgumentParser:
     export = sub.add_parser("export", help="write a scene's run as a UAV123-layout sequence")
     export.add_argument("scene")
     export.add_argument("--out", required=True, help="dataset folder (data_seq/, anno/, sequences.json)")
-    export.add_argument("--frames", type=int, default=None, help="number of frames (default: the whole scene)")
+    export.add_argument("--frames", type=_frame_count, default=None,
+                        help="number of frames (default: the whole scene); at most the scene's")
     export.add_argument("--tracker", default="oracle", help="what steers the camera while recording (default oracle)")
     export.set_defaults(func=_cmd_export)
 
     view = sub.add_parser("view", help="open a finished run's rerun log in the viewer")
     view.add_argument("run_dir", help="run folder (or a .rrd file)")
     view.add_argument("--web", action="store_true", help="serve the web viewer instead of the native one (headless machines)")
+    view.add_argument("--bind", metavar="ADDRESS", default=None,
+                      help="with --web: the address to listen on (default 127.0.0.1; 0.0.0.0 for every interface)")
     view.set_defaults(func=_cmd_view)
 
     assets = sub.add_parser("assets", help="manage downloaded data assets")
@@ -486,7 +631,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     from tracker.errors import TrackerError
 
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # a usage error (one line, code 2) or --help (code 0)
+        return exc.code if isinstance(exc.code, int) else EXIT_BAD_INPUT
     errors: tuple[type[BaseException], ...] = (CLIError, TrackerError)
     if args.command in ("scenes", "render", "run", "sweep", "export"):
         import sim  # noqa: F401  (MUJOCO_GL default before mujoco loads)

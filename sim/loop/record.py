@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import csv
+import io
 import math
+import os
 from array import array
 from pathlib import Path
 
@@ -16,6 +18,54 @@ from ..sensors.camera import Intrinsics
 from .frame_row import CSV_COLUMNS, FrameRow, csv_values
 
 VISIBLE_MIN = 0.1  # frames whose visible fraction is below this are not scored for tracking
+
+
+class RecordWriteError(OSError):
+    """``frames.csv`` could not be written (a full disk, a file size limit); ``filename`` names it.
+
+    The file keeps every complete row written before the failure, and the
+    frame whose row failed is not counted in the summary either.
+    """
+
+
+class _RowFile:
+    """An append-only CSV file written one whole row at a time, never left with a torn last line.
+
+    Each row goes to the file in one unbuffered write, so a killed run keeps
+    every finished row; when a write fails (ENOSPC, EFBIG) the file is cut
+    back to the last complete row and :class:`RecordWriteError` names it.
+    """
+
+    def __init__(self, path: Path, header) -> None:
+        self.path = path
+        self._text = io.StringIO(newline="")
+        self._writer = csv.writer(self._text)
+        self._size = 0  # bytes of complete rows on disk
+        try:
+            self._fh = open(path, "wb", buffering=0)
+        except OSError as exc:
+            raise RecordWriteError(exc.errno, exc.strerror, str(path)) from None
+        self.write(header)
+
+    def write(self, values) -> None:
+        self._text.seek(0)
+        self._text.truncate()
+        self._writer.writerow(values)
+        data = memoryview(self._text.getvalue().encode())
+        try:
+            done = 0
+            while done < len(data):
+                done += self._fh.write(data[done:])
+        except OSError as exc:
+            try:
+                os.ftruncate(self._fh.fileno(), self._size)  # drop the partial row (and free its blocks)
+            except OSError:
+                pass
+            raise RecordWriteError(exc.errno, exc.strerror, str(self.path)) from None
+        self._size += len(data)
+
+    def close(self) -> None:
+        self._fh.close()
 
 
 def _iou(a: np.ndarray, b: np.ndarray) -> float:
@@ -37,8 +87,8 @@ def _center_error(a: np.ndarray, b: np.ndarray) -> float:
 class RunRecord:
     """Streams the frames of one run and keeps only what the summary needs.
 
-    Each :class:`FrameRow` is written to ``frames_csv`` (when given) and
-    flushed at once, so a killed run keeps every finished frame; the summary
+    Each :class:`FrameRow` is written to ``frames_csv`` (when given) in one
+    unbuffered write, so a killed run keeps every finished frame; the summary
     comes from running sums and a few per-frame floats (tracking and render
     times, box diagonals) that medians and percentiles need.
 
@@ -77,14 +127,10 @@ class RunRecord:
         self._bearing_lo = self._bearing_hi = 0.0
         self._split = {"render": 0.0, "truth": 0.0, "track": 0.0, "control": 0.0}
         self._track_times, self._render_times, self._diag = array("d"), array("d"), array("d")
-        self._fh = None
-        self._csv = None
+        self._csv: _RowFile | None = None
         if frames_csv is not None:
             frames_csv.parent.mkdir(parents=True, exist_ok=True)
-            self._fh = open(frames_csv, "w", newline="")
-            self._csv = csv.writer(self._fh)
-            self._csv.writerow(CSV_COLUMNS)
-            self._fh.flush()
+            self._csv = _RowFile(frames_csv, CSV_COLUMNS)
 
     def __len__(self) -> int:
         return self.n
@@ -94,7 +140,15 @@ class RunRecord:
         return self._in_frame / self.n if self.n else math.nan
 
     def add(self, row: FrameRow) -> None:
-        """Fold one frame into the summary and stream it to ``frames.csv``."""
+        """Stream one frame to ``frames.csv``, then fold it into the summary.
+
+        Raises
+        ------
+        RecordWriteError
+            The row could not be written; the frame is not counted.
+        """
+        if self._csv is not None:
+            self._csv.write(csv_values(row))
         self.n += 1
         self.last = row
         truth, track = row.truth_box, row.track_box
@@ -143,18 +197,15 @@ class RunRecord:
         self._render_times.append(row.render_s)
         for key in self._split:
             self._split[key] += getattr(row, f"{key}_s")
-        if self._csv is not None:
-            self._csv.writerow(csv_values(row))
-            self._fh.flush()
 
     def add_event(self, event: dict) -> None:
         self.events.append(event)
 
     def close(self) -> None:
         """Close ``frames.csv`` (idempotent)."""
-        if self._fh is not None:
-            self._fh.close()
-            self._fh = self._csv = None
+        if self._csv is not None:
+            self._csv.close()
+            self._csv = None
 
     def summary(self) -> dict:
         """The ``summary.json`` content (key names are read by downstream tools)."""

@@ -28,7 +28,7 @@ from .frame_row import FrameRow
 from .jitter import JitterMeter
 from .latency import LatencyQueue
 from .oracle import OracleTracker
-from .record import RunRecord
+from .record import RecordWriteError, RunRecord
 from .tracker_process import InlineTracker, TrackerProcess
 
 _MUJOCO_TO_RDF = np.diag([1.0, -1.0, -1.0])  # MuJoCo camera axes (x right, y up, z back) -> FrameRow's (x right, y down, z fwd)
@@ -163,12 +163,17 @@ class ClosedLoop:
         # with at least a frame of latency, frame k's result is collected only once frame k+1 is captured
         deferred = not opt.realtime and cfg.latency_control_steps >= self._cpf
         deterministic = getattr(self.tracker, "deterministic", True) and not opt.realtime
-        rec = self.record = RunRecord(cfg, opt.tracker, deterministic, n_frames, self.K, self.frames_csv)
-        rec.tracker_features = list(self.tracking.features)
         self._queue, self._busy_until, self._progress = LatencyQueue(), -1.0, progress
         self._shown = np.empty_like(self.capture.bgr) if deferred and self.observer is not None else None
         self._wall0 = time.perf_counter()
         self._unfinished: list[_Exposure] = []  # frames captured whose rows are not recorded yet, oldest first
+        try:
+            # raises RecordWriteError (after _close) when even frames.csv's header cannot be written
+            rec = self.record = RunRecord(cfg, opt.tracker, deterministic, n_frames, self.K, self.frames_csv)
+        except BaseException:
+            self._close()
+            raise
+        rec.tracker_features = list(self.tracking.features)
         try:
             for k in range(n_frames):
                 if self.stop_requested:
@@ -188,6 +193,9 @@ class ClosedLoop:
                     np.copyto(self._shown, self.capture.bgr)
         except SimulationDiverged as exc:
             rec.error = f"SimulationDiverged: {exc}"
+        except RecordWriteError as exc:  # a full disk ends the run; the rows written so far are kept
+            rec.error = f"{exc.filename}: {exc.strerror or exc} (after {len(rec)} frames)"
+            self._unfinished = []  # their rows cannot be written either
         except KeyboardInterrupt:
             rec.error = "interrupted"
         finally:
@@ -290,22 +298,37 @@ class ClosedLoop:
             self._progress(self.record, time.perf_counter() - self._wall0)
 
     def _close(self) -> None:
+        """Record the frame in flight, then close the record, the tracker, the renderers and the observer.
+
+        Every part is closed even when one of them fails (a full disk must not
+        leave the tracker process running); the first failure is raised after.
+        """
         rec = self.record
         for ex in self._unfinished:  # the frame in flight when the run stopped (the last captured) still gets its row
             try:
                 self._finish(ex, self.capture.bgr)
+            except RecordWriteError as exc:
+                rec.error = rec.error or f"{exc.filename}: {exc.strerror or exc} (after {len(rec)} frames)"
+                break
             except Exception:  # noqa: BLE001 - never mask the error that stopped the run
                 break
         self._unfinished = []
-        if self.jitter is not None:
-            rec.jitter_rms_deg, rec.jitter_hz = self.jitter.result()
-        rec.wall_seconds = time.perf_counter() - self._wall0
-        rec.close()
-        self.tracking.close()
-        self.capture.close()
-        self.truth.close()
+        if rec is not None:
+            if self.jitter is not None:
+                rec.jitter_rms_deg, rec.jitter_hz = self.jitter.result()
+            rec.wall_seconds = time.perf_counter() - self._wall0
+        failure: BaseException | None = None
+        closers = [rec.close] if rec is not None else []
+        closers += [self.tracking.close, self.capture.close, self.truth.close]
         if self.observer is not None:
-            self.observer.close(rec.error)
+            closers.append(lambda: self.observer.close(rec.error if rec is not None else "not started"))
+        for close in closers:
+            try:
+                close()
+            except BaseException as exc:  # noqa: BLE001 - close the rest first
+                failure = failure or exc
+        if failure is not None:
+            raise failure
 
     # ------------------------------------------------------------ read-outs
     def _vehicle_state(self, t: float) -> VehicleState:
@@ -322,11 +345,21 @@ class ClosedLoop:
 
 
 def write_summary(rec: RunRecord, out_dir: Path) -> dict:
-    """Write ``summary.json`` atomically (frames were streamed to ``frames.csv`` during the run); returns it."""
+    """Write ``summary.json`` atomically (frames were streamed to ``frames.csv`` during the run); returns it.
+
+    Raises
+    ------
+    OSError
+        The file system refused it; ``filename`` is ``summary.json``'s path and no partial file is left.
+    """
     out_dir.mkdir(parents=True, exist_ok=True)
     summary = rec.summary()
     summary["versions"] = _versions()
-    tmp = out_dir / "summary.json.tmp"
-    tmp.write_text(json.dumps(summary, indent=1))
-    os.replace(tmp, out_dir / "summary.json")
+    path, tmp = out_dir / "summary.json", out_dir / "summary.json.tmp"
+    try:
+        tmp.write_text(json.dumps(summary, indent=1))
+        os.replace(tmp, path)
+    except OSError as exc:  # a full disk: name the file (a failed write() names none), leave no partial file
+        tmp.unlink(missing_ok=True)
+        raise OSError(exc.errno, exc.strerror, str(path)) from None
     return summary

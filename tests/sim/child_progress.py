@@ -56,6 +56,8 @@ class Child:
         out = self.proc.stdout.read().decode(errors="replace")
         self.proc.wait(timeout=timeout_s)
         self._reader.join(timeout=10)
+        self.proc.stdout.close()
+        self.proc.stderr.close()
         return self.proc.returncode, out, self.stderr()
 
     def stderr(self) -> str:

@@ -7,6 +7,7 @@ import inspect
 import json
 import os
 import signal
+import time
 
 import pytest
 
@@ -82,6 +83,14 @@ _PATH = "[target.trajectory]\nwaypoints = [[0, 0], [50, 0]]\n"
     (("seed = -1\n" + _PATH).encode(), "seed"),
     (b"[target.trajectory]\nwaypoints = [[5, 5], [5, 5], [5, 5]]\n", "target.trajectory.waypoints"),
     (("[camera]\nwidth = 16\nheight = 16\n" + _PATH).encode(), "camera.width"),
+    (("a = " + "[" * 500 + "]" * 500 + "\n").encode(), "nest too deep"),
+    (("[vehicle]\ninertia_kgm2 = [1e-300, 1e-300, 1e-300]\n" + _PATH).encode(), "vehicle.inertia_kgm2"),
+    (("[flight.confidence]\npsrm_floor = 5.0\npsrm_full = 5.0\n" + _PATH).encode(),
+     "flight.confidence.psrm_floor: 5 must be below psrm_full 5"),
+    (("[flight.confidence]\npsrm_floor = 12.0\npsrm_full = 4.0\n" + _PATH).encode(),
+     "flight.confidence.psrm_floor: 12 must be below psrm_full 4"),
+    (("[vehicle]\nstart_pos_m = [1e6, 0.0, 12.0]\n" + _PATH).encode(), "vehicle.start_pos_m"),
+    (("[vehicle]\nstart_pos_m = [300.0, 0.0, 12.0]\n" + _PATH).encode(), "outside the geofence"),
 ])
 def test_bad_scene_files_are_one_line(tmp_path, capfd, no_simulation, payload, what):
     path = tmp_path / "bad.toml"
@@ -103,6 +112,7 @@ def test_bad_scene_files_are_one_line(tmp_path, capfd, no_simulation, payload, w
     (["--realtime", "--onboard-speed", "-2"], "--onboard-speed must be in (0, 100]"),
     (["--onboard-speed", "2"], "--onboard-speed only applies with --realtime"),
     (["--rrd", "x.rrd", "--no-rrd"], "--rrd and --no-rrd contradict each other"),
+    (["--duration", "0.01"], "--duration 0.01 s is shorter than one frame (0.03333 s at camera_hz 30)"),
 ])
 def test_bad_arguments_are_one_line(tmp_path, capfd, no_simulation, args, what):
     _refused(capfd, "chase_car", *args, "--out", str(tmp_path / "o"), names=(what,))
@@ -305,4 +315,274 @@ def test_render_and_export_check_their_output_first(tmp_path, capfd, no_simulati
 
 def test_render_refuses_no_frames(capfd):
     assert main(["render", "chase_car", "--frames", "0", "--quiet"]) == 2
-    assert capfd.readouterr().err.strip() == "uavtrack render: error: --frames must be >= 1, got 0"
+    assert capfd.readouterr().err.strip() == ("uavtrack render: error: argument --frames: must be in [1, 3600000] "
+                                              "frames, got 0 (see 'uavtrack render --help')")
+
+
+# ---- a run owns its folder -------------------------------------------------------------------------------------
+
+_HOLD_LOCK = """
+import sys
+from pathlib import Path
+from sim.run_folder import RunFolderLock
+lock = RunFolderLock(Path(sys.argv[1]))
+print("locked", flush=True)
+sys.stdin.read()
+"""
+
+
+def test_a_second_run_into_a_busy_folder_is_refused(tmp_path, capfd, no_simulation):
+    import subprocess
+    import sys
+
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "frames.csv").write_text("t\n0.0\n")  # the first run's frames, being written
+    holder = subprocess.Popen([sys.executable, "-c", _HOLD_LOCK, str(out)], stdin=subprocess.PIPE,
+                              stdout=subprocess.PIPE, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "locked"
+        for extra in ([], ["--overwrite"]):  # --overwrite must not delete a running run's files either
+            _refused(capfd, "chase_car", "--out", str(out), "--no-rrd", *extra,
+                     names=(str(out), "another run is writing into this folder"))
+            assert (out / "frames.csv").read_text() == "t\n0.0\n"
+    finally:
+        holder.stdin.close()
+        holder.wait(timeout=30)
+        holder.stdout.close()
+    # the holder is gone: the folder is free again, and holds a previous run
+    _refused(capfd, "chase_car", "--out", str(out), "--no-rrd", names=("holds a previous run (frames.csv)",))
+
+
+def test_default_run_folders_are_claimed_exclusively(tmp_path, monkeypatch):
+    from sim import cli
+
+    monkeypatch.setattr(cli.time, "strftime", lambda fmt: "20250101-000000")  # every run "in the same second"
+    root = tmp_path / "runs"
+    first = cli.claim_default_run_dir(root, "s", "cpcf", 1)
+    second = cli.claim_default_run_dir(root, "s", "cpcf", 1)
+    assert first.is_dir() and second.is_dir() and first != second and second.name.endswith("-2")
+
+
+# ---- a full disk ------------------------------------------------------------------------------------------------
+
+def test_a_failed_frames_csv_write_names_the_file_and_keeps_whole_rows(tmp_path):
+    from tests.sim.test_record import _record, _row
+
+    from sim.loop.record import RecordWriteError
+
+    rec = _record(tmp_path)
+    for k in range(3):
+        rec.add(_row(k, [100, 100, 60, 40], [101, 100, 60, 40]))
+    size = (tmp_path / "frames.csv").stat().st_size
+    real = rec._csv._fh
+
+    class FillsUp:  # takes part of the next row, then the disk is full
+        def __init__(self):
+            self.calls = 0
+
+        def write(self, data):
+            self.calls += 1
+            if self.calls == 1:
+                return real.write(data[: len(data) // 2])
+            raise OSError(28, "No space left on device")
+
+        def fileno(self):
+            return real.fileno()
+
+        def close(self):
+            real.close()
+
+    rec._csv._fh = FillsUp()
+    with pytest.raises(RecordWriteError) as exc:
+        rec.add(_row(3, [100, 100, 60, 40], [101, 100, 60, 40]))
+    assert exc.value.filename == str(tmp_path / "frames.csv") and "No space left" in exc.value.strerror
+    rec.close()
+    assert (tmp_path / "frames.csv").stat().st_size == size  # the torn row is cut off
+    assert len(rec) == 3 and rec.summary()["frames"] == 3  # the summary counts what frames.csv holds
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full")
+def test_a_failed_summary_write_names_the_file_and_leaves_no_partial_file(tmp_path):
+    from tests.sim.test_record import _record
+
+    rec = _record()
+    (tmp_path / "summary.json.tmp").symlink_to("/dev/full")  # every write there fails with ENOSPC
+    with pytest.raises(OSError) as exc:
+        runner_mod.write_summary(rec, tmp_path)
+    assert exc.value.filename == str(tmp_path / "summary.json") and exc.value.errno == 28
+    assert sorted(os.listdir(tmp_path)) == []
+
+
+# ---- the viewer ------------------------------------------------------------------------------------------------
+
+@pytest.fixture
+def an_rrd(tmp_path):
+    path = tmp_path / "run.rrd"
+    path.write_bytes(b"not really a log")
+    return path
+
+
+def test_view_without_a_display_is_one_line_pointing_at_web(an_rrd, capfd, monkeypatch):
+    import subprocess
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    monkeypatch.setattr("sys.platform", "linux")
+    monkeypatch.setattr(subprocess, "call", lambda *a, **k: pytest.fail("started the native viewer"))
+    assert main(["view", str(an_rrd)]) == 2
+    err = capfd.readouterr().err.strip()
+    assert err.count("\n") == 0 and "no display" in err and f"uavtrack view {an_rrd} --web" in err, err
+
+
+def test_a_failing_native_viewer_is_one_line(an_rrd, capfd, monkeypatch):
+    import subprocess
+
+    def fails(cmd, stdout=None, stderr=None):
+        stdout.write(b"INFO telemetry\n" * 18 + b"Error: Failed to open connection to X server\n")
+        return 1
+
+    monkeypatch.setenv("DISPLAY", ":99")
+    monkeypatch.setattr(subprocess, "call", fails)
+    assert main(["view", str(an_rrd)]) == 2
+    err = capfd.readouterr().err.strip()
+    assert err.count("\n") == 0 and "exited with code 1: Error: Failed to open connection to X server" in err
+    assert "--web" in err
+
+
+@pytest.mark.parametrize("extra,bind", [([], "127.0.0.1"), (["--bind", "0.0.0.0"], "0.0.0.0")])
+def test_view_web_binds_localhost_unless_asked(an_rrd, capfd, monkeypatch, extra, bind):
+    import subprocess
+
+    seen = {}
+
+    def call(cmd, **kwargs):
+        seen["cmd"] = cmd
+        return 0
+
+    monkeypatch.setattr(subprocess, "call", call)
+    assert main(["view", str(an_rrd), "--web", *extra]) == 0
+    cmd = seen["cmd"]
+    assert cmd[1] == str(an_rrd) and "--web-viewer" in cmd and cmd[cmd.index("--bind") + 1] == bind
+
+
+def test_bind_must_be_an_address(an_rrd, capfd):
+    assert main(["view", str(an_rrd), "--web", "--bind", "example.com"]) == 2
+    assert "--bind 'example.com': expected an IP address" in capfd.readouterr().err
+    assert main(["view", str(an_rrd), "--bind", "0.0.0.0"]) == 2
+    assert "--bind only applies with --web" in capfd.readouterr().err
+
+
+def test_serve_web_binds_localhost_unless_asked(tmp_path, monkeypatch, no_simulation):
+    import sim.web_viewer as web
+
+    binds = []
+
+    class Recorded(Exception):
+        pass
+
+    def server(bind):
+        binds.append(bind)
+        raise Recorded
+
+    monkeypatch.setattr(web, "WebViewerServer", server)
+    for extra in ([], ["--bind", "::"]):
+        with pytest.raises(Recorded):
+            main(["run", "chase_car", "--serve-web", *extra, "--no-rrd", "--out", str(tmp_path / "o"), "--quiet"])
+    assert binds == ["127.0.0.1", "::"]
+
+
+def _listening(port: int) -> list[str]:
+    """Local addresses (IPv4, dotted) listening on TCP ``port``, from /proc/net/tcp."""
+    found = []
+    with open("/proc/net/tcp") as fh:
+        for line in fh.readlines()[1:]:
+            local, state = line.split()[1], line.split()[3]
+            ip_hex, port_hex = local.split(":")
+            if int(port_hex, 16) == port and state == "0A":
+                found.append(".".join(str(int(ip_hex[i:i + 2], 16)) for i in (6, 4, 2, 0)))
+    return found
+
+
+@pytest.mark.skipif(not os.path.exists("/proc/net/tcp"), reason="reads /proc/net/tcp")
+def test_the_web_viewer_server_listens_on_localhost_only():
+    import socket
+
+    from sim.web_viewer import WebViewerServer
+
+    def free_port():
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            return s.getsockname()[1]
+
+    grpc, web = free_port(), free_port()
+    with WebViewerServer(grpc_port=grpc, web_port=web) as server:
+        assert server.grpc_url == f"rerun+http://127.0.0.1:{grpc}/proxy"
+        deadline = time.monotonic() + 20
+        while not _listening(web) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert _listening(grpc) == ["127.0.0.1"] and _listening(web) == ["127.0.0.1"]
+    assert _listening(grpc) == [] and _listening(web) == []  # the wrapper and the binary are both gone
+
+
+def _run_with_file_size_limit(tmp_path, limit_bytes: int, out):
+    """``uavtrack run`` (tiny scene, oracle) in a child whose files may not grow past ``limit_bytes``.
+
+    RLIMIT_FSIZE makes a write past the limit fail with EFBIG (Python ignores SIGXFSZ), as a full disk fails
+    with ENOSPC; it needs neither root nor a small file system.
+    """
+    import resource
+    import subprocess
+    import sys
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit_bytes, limit_bytes))
+
+    env = dict(os.environ, MESA_SHADER_CACHE_DISABLE="true")  # the limit is for the run's files
+    return subprocess.run([sys.executable, "-m", "sim.cli", "run", str(_tiny_scene(tmp_path)), "--tracker", "oracle",
+                           "--duration", "5", "--out", str(out), "--no-rrd", "--quiet"], preexec_fn=limit, env=env,
+                          capture_output=True, text=True, timeout=300)
+
+
+@rendering
+def test_a_full_disk_ends_the_run_with_one_line_and_keeps_the_frames(tmp_path):
+    out = tmp_path / "run"
+    res = _run_with_file_size_limit(tmp_path, 12_000, out)
+    assert res.returncode == 2, res.stderr
+    err = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert len(err) == 1 and err[0].startswith(f"uavtrack run: error: {out / 'frames.csv'}: File too large"), err
+    with open(out / "frames.csv", newline="") as fh:
+        rows = list(csv.reader(fh))
+    assert all(len(r) == len(rows[0]) for r in rows) and (out / "frames.csv").read_bytes().endswith(b"\r\n")
+    summary = json.loads((out / "summary.json").read_text())
+    assert 0 < summary["frames"] == len(rows) - 1 < 150 and "frames.csv: File too large" in summary["error"]
+
+
+@rendering
+def test_a_disk_too_full_for_the_summary_says_what_is_kept(tmp_path):
+    out = tmp_path / "run"
+    res = _run_with_file_size_limit(tmp_path, 1300, out)  # the header and a row or two fit, a summary does not
+    assert res.returncode == 2, res.stderr
+    err = [ln for ln in res.stderr.splitlines() if ln.strip()]
+    assert len(err) == 1 and f"{out / 'summary.json'}: File too large: no summary written" in err[0], err
+    assert f"frames recorded are kept in {out / 'frames.csv'}" in err[0]
+    assert sorted(os.listdir(out)) == ["frames.csv"]  # no partial summary.json(.tmp)
+
+
+@rendering
+def test_two_runs_into_one_folder_the_second_is_refused(tmp_path, capfd):
+    out = tmp_path / "run"
+    scene = _tiny_scene(tmp_path)
+    first = Child("run", str(scene), "--tracker", "oracle", "--duration", "60", "--out", str(out), "--no-rrd")
+    try:
+        first.wait_for_frames(5)
+        _refused(capfd, str(scene), "--tracker", "oracle", "--duration", "0.2", "--out", str(out), "--no-rrd",
+                 "--quiet", "--overwrite", names=(str(out), "another run is writing into this folder"))
+    finally:
+        first.proc.send_signal(signal.SIGINT)
+        code, _, err = first.finish()
+    assert code == 130, err
+    with open(out / "frames.csv", newline="") as fh:
+        rows = list(csv.reader(fh))
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["frames"] == len(rows) - 1 and all(len(r) == len(rows[0]) for r in rows)  # no torn line

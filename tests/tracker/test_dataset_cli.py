@@ -226,3 +226,23 @@ def test_bench_output_must_be_a_folder(tmp_path, capfd):
     _write_dataset(tmp_path)
     (tmp_path / "out").write_text("not a folder")
     _one_error_line(*_bench(capfd, tmp_path), f"{tmp_path / 'out'}: --out folder must be a folder")
+
+
+def test_a_negative_annotation_size_names_file_and_line(tmp_path, capfd):
+    _write_dataset(tmp_path)
+    anno = tmp_path / "anno" / "toy.txt"
+    lines = anno.read_text().splitlines()
+    lines[4] = "100,90,-24,30"
+    anno.write_text("\n".join(lines) + "\n")
+    line = _one_error_line(*_bench(capfd, tmp_path, trackers="cpcf"), f"{anno}:5", "box 100,90,-24,30")
+    assert "negative width or height" in line and "NaN,NaN,NaN,NaN" in line
+
+
+@pytest.mark.parametrize("index", [0, 6])  # the frame the trackers start from, and one mid-sequence
+def test_a_frame_too_small_to_track_in_is_refused_naming_the_file(tmp_path, capfd, index):
+    _write_dataset(tmp_path)
+    frame = tmp_path / "data_seq" / "toy" / f"{index + 1:06d}.jpg"
+    cv2.imwrite(str(frame), np.full((1, 1, 3), 128, np.uint8))
+    line = _one_error_line(*_bench(capfd, tmp_path, trackers="cpcf"), str(frame), "image is 1x1 px")
+    assert "at least 32 px on each side" in line
+    assert not (tmp_path / "out" / "cpcf" / "toy.txt").exists()  # nothing was tracked on it

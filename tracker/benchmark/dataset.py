@@ -27,6 +27,9 @@ _SAFE_COMPONENT = re.compile(r"[A-Za-z0-9_][A-Za-z0-9_.+=-]*")
 _JPEG_SOI = b"\xff\xd8"
 _JPEG_EOI = b"\xff\xd9"
 _JPEG_TAIL_BYTES = 64  # encoders may pad after the end-of-image marker; look this far back for it
+# Smallest frame side a tracker is given, px: a target and its context need room (8 fHOG cells of 4 px); UAV123's
+# frames are 1280x720 (its 10 fps copy too), the simulator's cameras at least 160x120.
+MIN_FRAME_PX = 32
 
 
 def valid_box_mask(gt: np.ndarray) -> np.ndarray:
@@ -126,6 +129,9 @@ def read_frame(path: Path, where: str | None = None) -> np.ndarray:
         img = cv2.cvtColor(img, cv2.COLOR_BGRA2BGR)
     if img.dtype != np.uint8:
         raise DatasetError(f"{where}: image dtype {img.dtype} is not 8-bit")
+    if min(img.shape[:2]) < MIN_FRAME_PX:
+        raise DatasetError(f"{where}: image is {img.shape[1]}x{img.shape[0]} px; frames must be at least "
+                           f"{MIN_FRAME_PX} px on each side to track in")
     return img
 
 
@@ -240,6 +246,11 @@ def load_dataset(root: str | Path, names: list[str] | None = None) -> list[Seque
         if not anno_path.exists():
             raise DatasetError(f"{anno_path}: annotation file missing")
         gt = read_boxes(anno_path)
+        negative = np.flatnonzero((gt[:, 2] < 0) | (gt[:, 3] < 0))
+        if negative.size:
+            row = int(negative[0])
+            raise DatasetError(f"{anno_path}:{row + 1}: box {','.join(f'{v:g}' for v in gt[row])} has a negative "
+                               "width or height (a frame without the target is written NaN,NaN,NaN,NaN)")
         valid = np.flatnonzero(valid_box_mask(gt))
         if valid.size == 0:
             raise DatasetError(f"{anno_path}: no usable box (every line is NaN or has a zero size); "

@@ -61,7 +61,7 @@ class World:
     """
 
     def __init__(self, cfg: SceneConfig) -> None:
-        from scenes.loader import validate
+        from scenes.loader import SceneError, validate
 
         self.cfg = validate(cfg, f"scene {cfg.name!r}")  # also configs built in code: rates must divide
         layout_rng, compose_rng, tex_rng, target_rng = (stream(cfg.seed, n) for n in ("layout", "compose", "textures",
@@ -75,7 +75,10 @@ class World:
         self.target_path = target_trajectory(cfg, self.town, target_rng)  # before the model: it may unpark cars
         self.spec, self.composition = build(cfg, self.town, compose_rng, tex_rng, target_style)
         self.composition: Composition
-        self.model = self.spec.compile()
+        try:
+            self.model = self.spec.compile()
+        except ValueError as exc:  # a combination the loader's ranges let through: one line, not a traceback
+            raise SceneError(f"scene {cfg.name!r}: MuJoCo cannot build the model: {' '.join(str(exc).split())}") from None
         self.data = mujoco.MjData(self.model)
         m = self.model
         name = lambda kind, n: mujoco.mj_name2id(m, kind, n)  # noqa: E731

@@ -586,3 +586,18 @@ def test_two_runs_into_one_folder_the_second_is_refused(tmp_path, capfd):
         rows = list(csv.reader(fh))
     summary = json.loads((out / "summary.json").read_text())
     assert summary["frames"] == len(rows) - 1 and all(len(r) == len(rows[0]) for r in rows)  # no torn line
+
+
+def test_a_model_mujoco_refuses_is_a_scene_error(monkeypatch):
+    import sim.world.model as model_mod
+    from scenes.loader import SceneError, load_scene
+
+    class Refused:
+        def compile(self):
+            raise ValueError("Error: mass and inertia of moving bodies must be larger than mjMINVAL\n"
+                             "Element name 'uav', id 27")
+
+    monkeypatch.setattr(model_mod, "build", lambda *a, **k: (Refused(), None))
+    with pytest.raises(SceneError, match=r"scene 'chase_car': MuJoCo cannot build the model: Error: mass and inertia "
+                                         r"of moving bodies must be larger than mjMINVAL Element name 'uav', id 27$"):
+        model_mod.World(load_scene("chase_car", {"environment.trees": 0, "environment.texture_px": 256}))

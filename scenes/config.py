@@ -73,7 +73,7 @@ class TrajectoryConfig:
     """
 
     kind: Literal["waypoints", "random_walk"] = "waypoints"
-    waypoints: tuple[tuple[float, ...], ...] = ()  # spline knots, m (world); z optional; x, y inside the town's ground
+    waypoints: tuple[tuple[float, ...], ...] = ()  # spline knots, m (world); x, y inside the town, z optional in [0, 500]
     closed: bool = True  # loop the spline
     # (time s, speed m/s) knots: times increasing in [0, 3600], speeds in [0, 100]
     speed_profile: tuple[tuple[float, float], ...] = ((0.0, 6.0),)

@@ -388,6 +388,9 @@ def _check_relations(cfg: SceneConfig, source: str) -> None:
     if outside:
         refuse("target.trajectory.waypoints", f"{list(outside[0])!r} is outside the town's ground (x and y within "
                f"+-{half:g} m for environment.blocks {cfg.environment.blocks} of {cfg.environment.block_size_m:g} m)")
+    too_high = [w for w in traj.waypoints if len(w) == 3 and not 0 <= w[2] <= MAX_ALTITUDE_M]
+    if too_high:
+        refuse("target.trajectory.waypoints", f"{list(too_high[0])!r}: heights must be in [0, {MAX_ALTITUDE_M:g}] m")
 
 
 def _nesting_depth(data) -> tuple[int, str]:

@@ -216,6 +216,8 @@ _CHASE = str(Path(__file__).resolve().parents[2] / "scenes" / "chase_car.toml")
     ({"flight.prior.car.min_size_m": 5.0}, r"flight\.prior\.car\.min_size_m: 5 m exceeds size_m 4\.4 m"),
     ({"target.trajectory.waypoints": [[0.0, 0.0], [500.0, 0.0]]},
      r"target\.trajectory\.waypoints: \[500\.0, 0\.0\] is outside the town's ground"),
+    ({"target.trajectory.waypoints": [[0.0, 0.0, 10.0], [50.0, 0.0, 900.0]]},
+     r"target\.trajectory\.waypoints: \[50\.0, 0\.0, 900\.0\]: heights must be in \[0, 500\] m"),
     ({"duration_s": 0.01}, r"duration_s: 0\.01 s is shorter than one frame \(0\.03333 s at camera_hz 30\)"),
 ])
 def test_values_that_no_real_scene_has(overrides, match):

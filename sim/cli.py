@@ -16,7 +16,6 @@ from pathlib import Path
 
 EXIT_BAD_INPUT = 2
 UAV123_ENV = "UAVTRACK_UAV123"
-DEFAULT_BIND = "127.0.0.1"  # --bind: the web viewer serves this machine only unless asked (sim.web_viewer)
 
 
 class CLIError(Exception):
@@ -155,7 +154,7 @@ def _has_display() -> bool:
 def _cmd_view(args: argparse.Namespace) -> int:
     import subprocess
 
-    from sim.web_viewer import WebViewerError, view_command, viewer_url
+    from sim.web_viewer import DEFAULT_BIND, WebViewerError, view_command, viewer_url
 
     target = Path(args.run_dir)
     rrd = target if target.suffix == ".rrd" else target / "run.rrd"
@@ -408,6 +407,17 @@ def _check_run_arguments(args: argparse.Namespace) -> None:
                            f"got {args.onboard_speed}")
     if args.rrd and args.no_rrd:
         raise CLIError("--rrd and --no-rrd contradict each other")
+    if args.bind is not None:
+        from sim.web_viewer import WebViewerError, check_bind
+
+        if not args.serve_web:
+            raise CLIError("--bind only applies with --serve-web")
+        try:
+            check_bind(args.bind)
+        except WebViewerError as exc:
+            raise CLIError(str(exc)) from None
+    if args.serve_web and args.connect:
+        raise CLIError("--serve-web and --connect contradict each other (--serve-web streams to its own server)")
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
@@ -455,7 +465,7 @@ def _fly(args: argparse.Namespace, cfg, out: Path, rrd: Path | None, stop: StopS
     with contextlib.ExitStack() as serving:
         connect = args.connect
         if args.serve_web:  # the rerun executable serves it, bound to --bind (the SDK's server takes no address)
-            from sim.web_viewer import WebViewerError, WebViewerServer
+            from sim.web_viewer import DEFAULT_BIND, WebViewerError, WebViewerServer
 
             try:
                 server = serving.enter_context(WebViewerServer(args.bind or DEFAULT_BIND))
@@ -631,8 +641,12 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     from tracker.errors import TrackerError
 
+    parser = build_parser()
     try:
-        args = build_parser().parse_args(argv)
+        args, extra = parser.parse_known_args(argv)
+        if extra:  # named after the command they were given to, like every other usage error
+            parser.prog = f"{parser.prog} {args.command}"
+            parser.error(f"unrecognized arguments: {' '.join(extra)}")
     except SystemExit as exc:  # a usage error (one line, code 2) or --help (code 0)
         return exc.code if isinstance(exc.code, int) else EXIT_BAD_INPUT
     errors: tuple[type[BaseException], ...] = (CLIError, TrackerError)

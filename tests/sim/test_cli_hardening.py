@@ -113,6 +113,10 @@ def test_bad_scene_files_are_one_line(tmp_path, capfd, no_simulation, payload, w
     (["--onboard-speed", "2"], "--onboard-speed only applies with --realtime"),
     (["--rrd", "x.rrd", "--no-rrd"], "--rrd and --no-rrd contradict each other"),
     (["--duration", "0.01"], "--duration 0.01 s is shorter than one frame (0.03333 s at camera_hz 30)"),
+    (["--bind", "0.0.0.0"], "--bind only applies with --serve-web"),
+    (["--serve-web", "--bind", "localhost"], "--bind 'localhost': expected an IP address"),
+    (["--serve-web", "--connect", "rerun+http://127.0.0.1:9876/proxy"], "--serve-web and --connect contradict"),
+    (["--frames", "3"], "unrecognized arguments: --frames 3"),
 ])
 def test_bad_arguments_are_one_line(tmp_path, capfd, no_simulation, args, what):
     _refused(capfd, "chase_car", *args, "--out", str(tmp_path / "o"), names=(what,))

@@ -45,7 +45,12 @@ class _RowFile:
             self._fh = open(path, "wb", buffering=0)
         except OSError as exc:
             raise RecordWriteError(exc.errno, exc.strerror, str(path)) from None
-        self.write(header)
+        try:
+            self.write(header)
+        except RecordWriteError:
+            self._fh.close()
+            path.unlink(missing_ok=True)  # not even the header fits: leave no empty file
+            raise
 
     def write(self, values) -> None:
         self._text.seek(0)

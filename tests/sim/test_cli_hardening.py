@@ -605,3 +605,16 @@ def test_a_model_mujoco_refuses_is_a_scene_error(monkeypatch):
     with pytest.raises(SceneError, match=r"scene 'chase_car': MuJoCo cannot build the model: Error: mass and inertia "
                                          r"of moving bodies must be larger than mjMINVAL Element name 'uav', id 27$"):
         model_mod.World(load_scene("chase_car", {"environment.trees": 0, "environment.texture_px": 256}))
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full")
+def test_a_frames_csv_that_cannot_take_its_header_is_one_error_naming_it(tmp_path):
+    from tests.sim.test_record import _record
+
+    from sim.loop.record import RecordWriteError
+
+    (tmp_path / "frames.csv").symlink_to("/dev/full")
+    with pytest.raises(RecordWriteError) as exc:
+        _record(tmp_path)
+    assert exc.value.filename == str(tmp_path / "frames.csv") and exc.value.errno == 28
+    assert not os.path.lexists(tmp_path / "frames.csv")

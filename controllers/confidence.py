@@ -13,6 +13,8 @@ so one loss threshold serves every tracker.
 - ``nanotrack``: its raw Siamese classification score in [0, 1], mapped
   linearly from ``siamese_floor`` to ``siamese_full``.
 - ``oracle``: 1 while the target projects into the image, 0 otherwise.
+- ``score``: any other tracker (a plugin): its score is the confidence,
+  clipped to [0, 1].
 
 A NaN score (no result) is confidence 0.
 """
@@ -26,6 +28,7 @@ CPCF_FAMILY = ("cpcf", "cpcf_reference", "cpcf_paper", "srdcf")
 FOUND_FLAG = ("csrt", "kcf", "mil")
 SIAMESE = ("nanotrack",)
 ORACLE = ("oracle",)
+SCORE = ("score",)  # trackers outside this table: the score itself is the confidence
 FOUND_SCORE = 50.0  # what a found/lost tracker reports when found (tracker.opencv_peers.FOUND_SCORE)
 
 
@@ -40,7 +43,7 @@ class ConfidenceParams:
 
 
 def tracker_family(name: str) -> str:
-    """"psrm", "found_flag", "siamese" or "oracle" for a tracker registry name.
+    """"psrm", "found_flag", "siamese", "oracle" or "score" for a tracker registry name (or "score").
 
     Raises
     ------
@@ -55,6 +58,8 @@ def tracker_family(name: str) -> str:
         return "siamese"
     if name in ORACLE:
         return "oracle"
+    if name in SCORE:
+        return "score"
     raise ValueError(f"no confidence mapping for tracker {name!r}; known: "
                      f"{', '.join(CPCF_FAMILY + FOUND_FLAG + SIAMESE + ORACLE)}")
 
@@ -71,6 +76,8 @@ def normalised_confidence(family: str, score: float, params: ConfidenceParams) -
         return _ramp(score, params.psrm_floor, params.psrm_full)
     if family == "siamese":
         return _ramp(score, params.siamese_floor, params.siamese_full)
+    if family == "score":
+        return min(max(score, 0.0), 1.0)
     if family in ("found_flag", "oracle"):
         return 1.0 if score >= 0.5 * FOUND_SCORE else 0.0
     raise ValueError(f"unknown tracker family {family!r}")

@@ -31,25 +31,19 @@ def _csv(value: str) -> list[str]:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from tracker.benchmark.dataset import load_dataset
     from tracker.benchmark.runner import run_benchmark
-    from tracker.registry import TRACKER_NAMES, available_trackers
+    from tracker.specs import resolve
 
     data = args.data or os.environ.get(UAV123_ENV)
     if not data:
         raise CLIError(f"no data folder: pass --data DIR or set {UAV123_ENV}")
-    unknown = [t for t in args.trackers if t not in TRACKER_NAMES]
-    if unknown:
-        raise CLIError(f"unknown tracker(s) {', '.join(unknown)}; known: {', '.join(TRACKER_NAMES)}")
+    for spec in args.trackers:
+        resolve(spec)  # an unknown name or a plugin that fails to import: one line, before any data is read
     sequences = load_dataset(data, args.sequences)
     out = Path(args.out)
     _writable_folder(out, "--out folder")
     if args.rrd:
         _writable_folder(Path(args.rrd).parent, "folder of --rrd")
     cn = args.cn_table if args.cn_table else "auto"
-    available = available_trackers()
-    missing = [t for t in args.trackers if t not in available]
-    if missing:
-        from tracker.registry import create_tracker
-        create_tracker(missing[0])  # raises, naming the package that provides it
     observer = None
     if args.rrd:
         import sim  # noqa: F401
@@ -97,11 +91,14 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 def _cmd_export(args: argparse.Namespace) -> int:
     from scenes.loader import load_scene
+    from scenes.overrides import parse_assignments
     from sim.experiments.export import export_sequence
+    from tracker.specs import resolve
 
     if args.frames is not None and args.frames < 1:
         raise CLIError(f"--frames must be >= 1, got {args.frames}")
-    cfg = load_scene(args.scene)
+    resolve(args.tracker, allow_oracle=True)
+    cfg = load_scene(args.scene, parse_assignments(args.set))
     _writable_folder(Path(args.out), "--out folder")
     path = export_sequence(cfg, Path(args.out), frames=args.frames, tracker=args.tracker)
     print(f"wrote a UAV123-layout sequence to {path}")
@@ -150,12 +147,36 @@ def _cmd_scenes(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_scenes_show(args: argparse.Namespace) -> int:
+    from scenes.overrides import parse_assignments
+    from sim.commands.scenes_show import show_scene
+
+    print(show_scene(args.scene, parse_assignments(args.set)), end="")
+    return 0
+
+
+def _cmd_trackers(args: argparse.Namespace) -> int:
+    from sim.commands.trackers import list_trackers, print_trackers
+
+    print_trackers(list_trackers())
+    return 0
+
+
+def _cmd_check_tracker(args: argparse.Namespace) -> int:
+    from sim.commands.check_tracker import check_tracker, report
+
+    source, checks = check_tracker(args.spec, spawn=not args.no_spawn, cn_table=args.cn_table or "auto")
+    print(report(source, checks))
+    return 1 if any(c.status == "FAIL" for c in checks) else 0
+
+
 def _cmd_render(args: argparse.Namespace) -> int:
     import json
 
     from tqdm import tqdm
 
     from scenes.loader import load_scene
+    from scenes.overrides import parse_assignments
     from sim.experiments.render import contact_sheet, render_sequence
 
     frames = args.frames if args.frames is not None else (8 if args.contact_sheet else 30)
@@ -163,7 +184,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
         raise CLIError(f"--frames must be >= 1, got {frames}")
     if args.contact_sheet and Path(args.contact_sheet).suffix.lower() != ".png":
         raise CLIError(f"--contact-sheet {args.contact_sheet}: the sheet is written as a .png file")
-    cfg = load_scene(args.scene)
+    cfg = load_scene(args.scene, parse_assignments(args.set))
     if args.contact_sheet:
         _writable_folder(Path(args.contact_sheet).resolve().parent, "--contact-sheet folder")
     else:
@@ -291,10 +312,9 @@ class StopSignals:
 def _check_run_arguments(args: argparse.Namespace) -> None:
     from scenes.loader import MAX_DURATION_S
     from sim.seeds import MAX_SEED
-    from tracker.registry import TRACKER_NAMES
+    from tracker.specs import resolve
 
-    if args.tracker not in TRACKER_NAMES + ("oracle",):
-        raise CLIError(f"unknown tracker {args.tracker!r}; known: {', '.join(TRACKER_NAMES + ('oracle',))}")
+    resolve(args.tracker, allow_oracle=True)  # one line naming the spec and the reason, before anything is built
     if args.seed is not None and not 0 <= args.seed <= MAX_SEED:
         raise CLIError(f"--seed must be an integer in [0, 2**63-1], got {args.seed}")
     if args.duration is not None and not (math.isfinite(args.duration) and 0 < args.duration <= MAX_DURATION_S):
@@ -311,10 +331,13 @@ def _check_run_arguments(args: argparse.Namespace) -> None:
 
 def _cmd_run(args: argparse.Namespace) -> int:
     from scenes.loader import load_scene, resolve_scene_path
+    from scenes.overrides import parse_assignments
 
     _check_run_arguments(args)
     with StopSignals() as stop:
-        overrides = {"seed": args.seed} if args.seed is not None else {}
+        overrides = parse_assignments(args.set)
+        if args.seed is not None:
+            overrides["seed"] = args.seed
         cfg = load_scene(args.scene, overrides)
         out = Path(args.out) if args.out else default_run_dir(Path("runs"), cfg.name, args.tracker, cfg.seed)
         rrd = None if args.no_rrd else Path(args.rrd) if args.rrd else out / "run.rrd"
@@ -370,7 +393,9 @@ def _fly(args: argparse.Namespace, cfg, out: Path, rrd: Path | None, stop: StopS
                 if frame == 0 else ""
             raise CLIError(f"{scene_path}: frame {frame} (t = {frame / cfg.rates.camera_hz:.3f} s): "
                            f"tracker {args.tracker}: {exc}{hint}") from None
-    summary = write_summary(record, out)
+    from scenes.overrides import parse_assignments
+
+    summary = write_summary(record, out, overrides=parse_assignments(args.set))
     tr, cl, rt = summary["tracking"], summary["closed_loop"], summary["runtime"]
 
     def fmt(v, spec):
@@ -408,7 +433,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench = sub.add_parser("bench", help="evaluate trackers on a UAV123-layout folder (OTB one-pass)")
     bench.add_argument("--data", help=f"UAV123-layout folder (default ${UAV123_ENV})")
     bench.add_argument("--sequences", type=_csv, default=None, help="comma-separated sequence names (default all)")
-    bench.add_argument("--trackers", type=_csv, default=["cpcf", "srdcf"], help="comma-separated tracker names")
+    bench.add_argument("--trackers", type=_csv, default=["cpcf", "srdcf"],
+                       help="comma-separated tracker specs: built-in names, plugin names or package.module:attr")
     bench.add_argument("--out", default="bench_out", help="output folder (default ./bench_out)")
     bench.add_argument("--cn-table", help="Color Names .npy (default $UAVTRACK_CN_TABLE or the user cache)")
     bench.add_argument("--quiet", action="store_true", help="no progress bars")
@@ -417,8 +443,13 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="fly a scene in closed loop with a tracker")
     run.add_argument("scene", nargs="?", default="chase_car", help="scene name or .toml path (default chase_car)")
-    run.add_argument("--tracker", default="cpcf", help="tracker name, or 'oracle' for ground-truth boxes")
+    run.add_argument("--tracker", default="cpcf",
+                     help="tracker: built-in name, installed plugin name or package.module:attr "
+                          "(uavtrack trackers lists them), or 'oracle' for ground-truth boxes")
     run.add_argument("--seed", type=int, default=None, help="override the scene seed")
+    run.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE",
+                     help="override a scene value, as a TOML literal (repeatable): camera.width=320, "
+                          "'flight.chase.mode=\"orbit\"'")
     run.add_argument("--duration", type=float, default=None, help="simulated seconds (default: the scene's)")
     run.add_argument("--out", default=None, help="run folder (default runs/<scene>-<tracker>-<seed>-<time>/)")
     run.add_argument("--overwrite", action="store_true",
@@ -436,8 +467,24 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(func=_cmd_run)
 
-    scenes = sub.add_parser("scenes", help="list the shipped scenes")
+    scenes = sub.add_parser("scenes", help="list the shipped scenes (scenes show NAME: one scene as TOML)")
     scenes.set_defaults(func=_cmd_scenes)
+    scenes_sub = scenes.add_subparsers(dest="scenes_command")
+    show = scenes_sub.add_parser("show", help="print a scene fully resolved as TOML, every default included")
+    show.add_argument("scene", help="scene name or path to a .toml file")
+    show.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE",
+                     help="override a scene value, as a TOML literal (repeatable): camera.width=320, "
+                          "'flight.chase.mode=\"orbit\"'")
+    show.set_defaults(func=_cmd_scenes_show)
+
+    trackers = sub.add_parser("trackers", help="list built-in and installed trackers and whether they build here")
+    trackers.set_defaults(func=_cmd_trackers)
+
+    check = sub.add_parser("check-tracker", help="try a tracker as the loop uses it and report each check")
+    check.add_argument("spec", help="built-in name, installed plugin name or package.module:attr")
+    check.add_argument("--no-spawn", action="store_true", help="skip building it in a spawned process")
+    check.add_argument("--cn-table", help="Color Names .npy for CPCF-family trackers")
+    check.set_defaults(func=_cmd_check_tracker)
 
     render = sub.add_parser("render", help="render a scene's frames (with the ground-truth box unless --clean)")
     render.add_argument("scene", help="scene name or path to a .toml file")
@@ -448,6 +495,9 @@ def build_parser() -> argparse.ArgumentParser:
     render.add_argument("--contact-sheet", metavar="PNG",
                         help="instead of frames, one PNG of --frames clean, time-stamped frames spread across the run")
     render.add_argument("--quiet", action="store_true", help="no progress bar")
+    render.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE",
+                     help="override a scene value, as a TOML literal (repeatable): camera.width=320, "
+                          "'flight.chase.mode=\"orbit\"'")
     render.set_defaults(func=_cmd_render)
 
     sweep = sub.add_parser("sweep", help="run a parameter sweep and write results.csv and report.md")
@@ -464,7 +514,11 @@ def build_parser() -> argparse.ArgumentParser:
     export.add_argument("scene")
     export.add_argument("--out", required=True, help="dataset folder (data_seq/, anno/, sequences.json)")
     export.add_argument("--frames", type=int, default=None, help="number of frames (default: the whole scene)")
-    export.add_argument("--tracker", default="oracle", help="what steers the camera while recording (default oracle)")
+    export.add_argument("--tracker", default="oracle",
+                        help="what steers the camera while recording: oracle (default) or any tracker spec")
+    export.add_argument("--set", action="append", default=[], metavar="KEY.PATH=VALUE",
+                     help="override a scene value, as a TOML literal (repeatable): camera.width=320, "
+                          "'flight.chase.mode=\"orbit\"'")
     export.set_defaults(func=_cmd_export)
 
     view = sub.add_parser("view", help="open a finished run's rerun log in the viewer")

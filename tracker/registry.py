@@ -1,10 +1,16 @@
-"""Trackers by name."""
+"""The built-in trackers, by name.
+
+This is the one list of built-in names. Everything that takes a tracker
+(CLI, sweep files, the tracker process, workers, benchmarks) names it through
+:mod:`tracker.specs`, which also accepts installed plugins and
+``package.module:attr``; only :mod:`tracker.specs` reads this module's tables.
+"""
 
 from __future__ import annotations
 
 from .cpcf import CPCFTracker
 from .errors import TrackerUnavailableError
-from .nanotrack import NanoTracker, nanotrack_available
+from .nanotrack import FETCH_COMMAND, NanoTracker, find_weights, nanotrack_available
 from .opencv_peers import OPENCV_TRACKERS, OpenCVTracker, opencv_available
 from .params import CPCFParams, srdcf_params
 
@@ -22,12 +28,44 @@ NANOTRACK = "nanotrack"
 
 TRACKER_NAMES = tuple(CPCF_FAMILY) + (NANOTRACK,) + tuple(OPENCV_TRACKERS)
 
+DESCRIPTIONS = {
+    "cpcf": f"CPCF ({DEFAULT_CPCF_VARIANT} variant): consistency-pursued correlation filter",
+    "cpcf_reference": "CPCF, the reference implementation's label and update rules",
+    "cpcf_paper": "CPCF as the paper writes it",
+    "srdcf": "SRDCF-style baseline: CPCF without the consistency term",
+    "nanotrack": "NanoTrack v2 Siamese tracker (OpenCV DNN)",
+    "csrt": "OpenCV CSRT (discriminative correlation filter with channel reliability)",
+    "kcf": "OpenCV KCF (kernelized correlation filter)",
+    "mil": "OpenCV MIL (multiple-instance learning; not repeatable)",
+}
+
+
+def unavailable_reason(name: str) -> str | None:
+    """Why built-in ``name`` cannot be built here (None if it can), without building it.
+
+    NanoTrack needs ``cv2.TrackerNano`` and its weights; CSRT and KCF need
+    OpenCV's contrib build.
+    """
+    if name in CPCF_FAMILY:
+        return None
+    if name == NANOTRACK:
+        if not nanotrack_available():
+            return "the installed cv2 has no TrackerNano (needs OpenCV >= 4.7)"
+        if find_weights() is None:
+            return f"missing weights (building tries to download them; or run {FETCH_COMMAND})"
+        return None
+    if name in OPENCV_TRACKERS:
+        if opencv_available(name):
+            return None
+        return f"missing contrib build: pip install {OPENCV_TRACKERS[name][1]}"
+    return f"{name!r} is not a built-in tracker"
+
 
 def available_trackers() -> list[str]:
-    """Names that :func:`create_tracker` can build with the installed packages.
+    """Built-in names that :func:`create_tracker` can build with the installed packages.
 
     ``nanotrack`` also needs its weights, which are checked (and fetched) when
-    it is built.
+    it is built; :func:`unavailable_reason` checks them too.
     """
     return [n for n in TRACKER_NAMES
             if n in CPCF_FAMILY or (n == NANOTRACK and nanotrack_available()) or opencv_available(n)]
@@ -41,7 +79,7 @@ def default_params(name: str) -> CPCFParams:
 
 
 def create_tracker(name: str, params: CPCFParams | None = None, cn_table="auto"):
-    """Build a tracker by registry name.
+    """Build a built-in tracker by name (:func:`tracker.specs.build` builds any spec).
 
     Parameters
     ----------
@@ -68,4 +106,4 @@ def create_tracker(name: str, params: CPCFParams | None = None, cn_table="auto")
         return NanoTracker()
     if name in OPENCV_TRACKERS:
         return OpenCVTracker(name)
-    raise TrackerUnavailableError(f"unknown tracker {name!r}; known: {', '.join(TRACKER_NAMES)}")
+    raise TrackerUnavailableError(f"unknown tracker {name!r}; built-in: {', '.join(TRACKER_NAMES)}")

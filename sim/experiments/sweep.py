@@ -4,7 +4,7 @@ A sweep file (TOML)::
 
     name = "vibration"
     base_scene = "vibration"
-    trackers = ["cpcf", "cpcf_paper", "srdcf", "mil"]
+    trackers = ["cpcf", "cpcf_paper", "srdcf", "mil"]   # tracker specs (tracker.specs): built-in, plugin, module:attr
     baseline = "srdcf"                 # optional (default: the first tracker): paired differences against it
     contrasts = [["cpcf_paper", "cpcf"]]   # optional further (tracker, reference) paired comparisons
     seeds = [1, 2, 3]                  # every tracker runs every cell with these seeds (paired design)
@@ -117,13 +117,17 @@ def load_sweep(path: str | Path) -> Sweep:
     for key in ("name", "baseline"):
         if key in data and not isinstance(data[key], str):
             raise SceneError(f"{p}: {key}: expected a string, got {type(data[key]).__name__} {data[key]!r}")
-    from tracker.registry import TRACKER_NAMES
+    from tracker.specs import TrackerSpecError, resolve
 
     if not data["trackers"]:
-        raise SceneError(f"{p}: trackers: expected a non-empty list of tracker names")
-    for t in data["trackers"]:
-        if not isinstance(t, str) or t not in TRACKER_NAMES + ("oracle",):
-            raise SceneError(f"{p}: trackers: unknown tracker {t!r} (known: {', '.join(TRACKER_NAMES + ('oracle',))})")
+        raise SceneError(f"{p}: trackers: expected a non-empty list of tracker specs")
+    for i, t in enumerate(data["trackers"]):
+        if not isinstance(t, str):
+            raise SceneError(f"{p}: trackers[{i}]: expected a tracker spec (a string), got {t!r}")
+        try:
+            resolve(t, allow_oracle=True)
+        except TrackerSpecError as exc:
+            raise SceneError(f"{p}: trackers[{i}]: {exc}") from None
     if len(set(data["trackers"])) != len(data["trackers"]):
         raise SceneError(f"{p}: trackers: a tracker is listed twice")
     baseline = data.get("baseline", data["trackers"][0])

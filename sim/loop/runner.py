@@ -19,6 +19,8 @@ from controllers.flight_stack import FlightStack, Measurement, Platform, Vehicle
 from controllers.safety import Airspace
 from scenes.config import SceneConfig
 from tracker.errors import TrackerInputError
+from tracker.specs import build as build_tracker
+from tracker.specs import resolve as resolve_tracker
 
 from ..sensors.camera import check_gl, intrinsics_of
 from ..sensors.capture import Capture
@@ -27,7 +29,7 @@ from ..world import SimulationDiverged, World
 from .frame_row import FrameRow
 from .jitter import JitterMeter
 from .latency import LatencyQueue
-from .oracle import OracleTracker
+from .oracle import Oracle
 from .record import RunRecord
 from .tracker_process import InlineTracker, TrackerProcess
 
@@ -38,7 +40,7 @@ _MUJOCO_TO_RDF = np.diag([1.0, -1.0, -1.0])  # MuJoCo camera axes (x right, y up
 class RunOptions:
     """How to run a scene."""
 
-    tracker: str = "cpcf"  # registry name, or "oracle"
+    tracker: str = "cpcf"  # tracker spec (tracker.specs: built-in, entry point or module:attr), or "oracle"
     duration_s: float | None = None  # overrides the scene's duration, s
     realtime: bool = False  # delay results by measured compute time * onboard_speed and skip busy frames
     onboard_speed: float = 1.0  # onboard computer slowness vs. this machine (2 = twice as slow)
@@ -116,21 +118,20 @@ class ClosedLoop:
                  frames_csv: Path | None = None) -> None:
         self.cfg, self.options, self.observer, self.frames_csv = cfg, options, observer, frames_csv
         r = cfg.rates
-        pipelined = (options.tracker_process and options.tracker != "oracle" and not options.realtime
+        self.source = source = resolve_tracker(options.tracker, allow_oracle=True)  # a bad spec fails here, first
+        pipelined = (options.tracker_process and source.kind != "oracle" and not options.realtime
                      and cfg.latency_control_steps >= r.control_hz // r.camera_hz)
         # the child imports and warms its tracker up while the world builds
         process = TrackerProcess(options.tracker, (cfg.camera.height, cfg.camera.width, 3),
                                  cn_table=options.cn_table) if pipelined else None
         try:
-            self._build(cfg, options, process)
+            self._build(cfg, options, process, source)
         except BaseException:
             if process is not None:
                 process.close()
             raise
 
-    def _build(self, cfg: SceneConfig, options: RunOptions, process: TrackerProcess | None) -> None:
-        from tracker.registry import create_tracker
-
+    def _build(self, cfg: SceneConfig, options: RunOptions, process: TrackerProcess | None, source) -> None:
         self.world = w = World(cfg)
         w.record_camera = False  # the jitter meter and the capture read the camera at each physics step instead
         self.K = intrinsics_of(cfg)
@@ -138,16 +139,21 @@ class ClosedLoop:
         self.capture = Capture(w, cfg, self.K)
         self.truth = GroundTruth(w.model, w.target_body, w.target_geoms, w.truth_camera_id, self.K,
                                  visibility=cfg.truth.visibility)
+        # the ground truth reaches the oracle alone: no tracker seam takes it
+        self.oracle = Oracle() if source.kind == "oracle" else None
         if process is not None:
             process.wait_ready()  # a tracker that cannot be built fails here, before the run
             self.tracking = process
-        elif options.tracker == "oracle":
-            self.tracking = InlineTracker(OracleTracker())
+        elif self.oracle is not None:
+            self.tracking = self.oracle
         else:
-            self.tracking = InlineTracker(create_tracker(options.tracker, cn_table=options.cn_table))
+            self.tracking = InlineTracker(build_tracker(source, cn_table=options.cn_table), spec=options.tracker)
         self.tracker = self.tracking  # name, deterministic, features and diagnostics, wherever it runs
-        self.stack = FlightStack(cfg.flight, platform_of(w, self.K), airspace_of(w), cfg.target.kind, options.tracker)
-        self._family = tracker_family(options.tracker)
+        # Interim, until the flight stack reads each tracker's own confidence: built-ins keep their mapping by
+        # name; any other tracker's score is its confidence, clipped to [0, 1] (controllers.confidence "score").
+        family_name = options.tracker if source.kind in ("built-in", "oracle") else "score"
+        self.stack = FlightStack(cfg.flight, platform_of(w, self.K), airspace_of(w), cfg.target.kind, family_name)
+        self._family = tracker_family(family_name)
         self.jitter = JitterMeter(w.dt) if w.vibration.active else None
         self.stop_requested = False  # set from a signal handler: the run ends cleanly at the next frame boundary
         self.record: RunRecord | None = None
@@ -212,7 +218,10 @@ class ClosedLoop:
         if self.options.realtime and ex.k > 0 and ex.t < self._busy_until:
             return  # the onboard computer is still busy with an earlier frame
         init_box = ex.truth.box if ex.k == 0 else None
-        self.tracking.submit(ex.k, self.capture.bgr, init_box, truth_box=ex.truth.box)  # the oracle reads the latter
+        if self.oracle is not None:
+            self.oracle.submit(ex.k, self.capture.bgr, init_box, truth_box=ex.truth.box)
+        else:
+            self.tracking.submit(ex.k, self.capture.bgr, init_box)
         ex.submitted = True
 
     def _collect(self, ex: _Exposure) -> None:
@@ -321,11 +330,15 @@ class ClosedLoop:
             self.capture.on_physics_step(t)
 
 
-def write_summary(rec: RunRecord, out_dir: Path) -> dict:
-    """Write ``summary.json`` atomically (frames were streamed to ``frames.csv`` during the run); returns it."""
+def write_summary(rec: RunRecord, out_dir: Path, overrides: dict | None = None) -> dict:
+    """Write ``summary.json`` atomically (frames were streamed to ``frames.csv`` during the run); returns it.
+
+    ``overrides`` (``--set`` key paths and values) are recorded under ``"overrides"``.
+    """
     out_dir.mkdir(parents=True, exist_ok=True)
     summary = rec.summary()
     summary["versions"] = _versions()
+    summary["overrides"] = dict(overrides or {})
     tmp = out_dir / "summary.json.tmp"
     tmp.write_text(json.dumps(summary, indent=1))
     os.replace(tmp, out_dir / "summary.json")

@@ -7,7 +7,8 @@ only chooses which object it builds:
 - :class:`InlineTracker` runs the tracker at ``submit`` in this process;
 - :class:`TrackerProcess` copies the frame into a shared-memory ring slot and
   lets a child process (started with ``spawn``; MuJoCo/EGL state must never be
-  forked) run a tracker built by registry name, while this process renders the
+  forked) run a tracker built from its spec (:mod:`tracker.specs`: a built-in
+  name, an entry point or ``module:attr``), while this process renders the
   next frame. Results come back pickled through a pipe: the same floats, bit
   for bit, as the in-process tracker gives on the same frames.
 
@@ -21,11 +22,9 @@ collection and at interpreter exit) always ends the child and unlinks the
 shared memory, and a child whose parent is killed dies with it
 (:func:`sim.lifecycle.die_with_parent`).
 
-The ground-truth ``oracle`` is not in the tracker registry and costs nothing
-to run, so it stays in-process: wrap it in an :class:`InlineTracker`. Both
-implementations forward ``submit(..., truth_box=...)`` to any tracker that
-has a ``truth_box`` attribute, so the loop passes the truth box for every
-tracker and never asks which one it has.
+Neither seam takes the ground truth: ``submit`` has no truth argument, so a
+tracker cannot receive the answer whatever attributes it defines. The
+ground-truth oracle is a separate, internal seam (:class:`sim.loop.oracle.Oracle`).
 """
 
 from __future__ import annotations
@@ -120,24 +119,29 @@ class InlineTracker:
     Parameters
     ----------
     tracker : object
-        Has ``initialize(frame, box) -> TrackResult`` and ``update(frame) -> TrackResult``.
+        A :class:`tracker.protocol.Tracker`: ``initialize(frame, box) -> TrackResult``
+        and ``update(frame) -> TrackResult``.
+    spec : str, optional
+        The spec it was built from (its name when the tracker has none).
     """
 
-    def __init__(self, tracker) -> None:
+    def __init__(self, tracker, spec: str | None = None) -> None:
         self.tracker = tracker
+        self._spec = spec
         self._done: deque[tuple[int, TrackResult | None, float, BaseException | None]] = deque()
         self._closed = False
 
     @classmethod
-    def create(cls, name: str, **tracker_kwargs) -> "InlineTracker":
-        """Build tracker ``name`` with :func:`tracker.registry.create_tracker` (same kwargs)."""
-        from tracker.registry import create_tracker
+    def create(cls, spec: str, **tracker_kwargs) -> "InlineTracker":
+        """Build tracker ``spec`` with :func:`tracker.specs.build` (same kwargs)."""
+        from tracker.specs import build as build_tracker
 
-        return cls(create_tracker(name, **tracker_kwargs))
+        return cls(build_tracker(spec, **tracker_kwargs), spec=spec)
 
     @property
     def name(self) -> str:
-        return self.tracker.name
+        """The tracker's ``name``, else the spec it was built from."""
+        return str(getattr(self.tracker, "name", None) or self._spec or type(self.tracker).__name__)
 
     @property
     def deterministic(self) -> bool:
@@ -161,7 +165,7 @@ class InlineTracker:
         """Frames submitted and not yet collected."""
         return len(self._done)
 
-    def submit(self, k: int, frame: np.ndarray, init_box=None, truth_box=None) -> None:
+    def submit(self, k: int, frame: np.ndarray, init_box=None) -> None:
         """Track frame ``k`` now (``initialize`` when ``init_box`` is given, else ``update``).
 
         Parameters
@@ -171,13 +175,9 @@ class InlineTracker:
         frame : ndarray, (H, W, 3) or (H, W) uint8
         init_box : sequence of 4 float, optional
             (x, y, w, h), 1-based px: (re)initialize on this frame.
-        truth_box : sequence of 4 float, optional
-            Ground-truth box, handed to trackers that have a ``truth_box`` attribute.
         """
         if self._closed:
             raise RuntimeError(f"tracker {self.name!r} is closed")
-        if hasattr(self.tracker, "truth_box"):
-            self.tracker.truth_box = truth_box
         t0 = time.perf_counter()
         try:
             result = self.tracker.initialize(frame, init_box) if init_box is not None else self.tracker.update(frame)
@@ -247,8 +247,8 @@ def warm_up_frames(frame_shape: tuple[int, ...], n_frames: int = 3):
     return frames, (x0 + 1.0, y0 + 1.0, float(side), float(side))
 
 
-def warm_up_tracker(name: str, frame_shape: tuple[int, ...], **tracker_kwargs) -> float:
-    """Run a throwaway tracker ``name`` on :func:`warm_up_frames` so that JIT compilation happens now.
+def warm_up_tracker(spec: str, frame_shape: tuple[int, ...], **tracker_kwargs) -> float:
+    """Run a throwaway tracker ``spec`` on :func:`warm_up_frames` so that JIT compilation happens now.
 
     The tracker that then tracks the real frames is a different instance, so
     its results do not depend on whether this ran.
@@ -258,10 +258,10 @@ def warm_up_tracker(name: str, frame_shape: tuple[int, ...], **tracker_kwargs) -
     float
         Seconds it took.
     """
-    from tracker.registry import create_tracker
+    from tracker.specs import build as build_tracker
 
     t0 = time.perf_counter()
-    tracker = create_tracker(name, **tracker_kwargs)
+    tracker = build_tracker(spec, **tracker_kwargs)
     if hasattr(tracker, "diagnostics"):
         tracker.diagnostics = True  # compile the consistency-map path too
     frames, box = warm_up_frames(frame_shape)
@@ -349,7 +349,7 @@ def _child_main(conn, spec: _ChildSpec) -> None:
     import cv2
 
     cv2.setNumThreads(1)
-    from tracker.registry import create_tracker
+    from tracker.specs import build as build_tracker
 
     segments: list[shared_memory.SharedMemory] = []
     try:
@@ -357,7 +357,7 @@ def _child_main(conn, spec: _ChildSpec) -> None:
             segments += [_attach_untracked(n) for n in spec.shm_names]
             views = [np.ndarray(spec.frame_shape, np.uint8, buffer=s.buf) for s in segments]
             t_imported = time.monotonic()
-            tracker = create_tracker(spec.name, **spec.tracker_kwargs)
+            tracker = build_tracker(spec.name, **spec.tracker_kwargs)
             t_built = time.monotonic()
             if spec.warm_up:
                 try:
@@ -377,7 +377,6 @@ def _child_main(conn, spec: _ChildSpec) -> None:
         "entry_monotonic": t_entry, "import_s": t_imported - t_entry, "construct_s": t_built - t_imported,
         "warm_up_s": t_warm - t_built, "ready_monotonic": time.monotonic()}, _caught(records)))
     del records
-    has_truth = hasattr(tracker, "truth_box")
     while True:
         try:
             msg = conn.recv()
@@ -391,10 +390,8 @@ def _child_main(conn, spec: _ChildSpec) -> None:
             if hasattr(tracker, attr):
                 setattr(tracker, attr, value)
             continue
-        _, k, slot, init_box, truth_box = msg
+        _, k, slot, init_box = msg
         frame = views[slot]
-        if has_truth:
-            tracker.truth_box = truth_box
         with warnings.catch_warnings(record=True) as records:
             t0 = time.perf_counter()
             try:
@@ -471,7 +468,7 @@ def _describe_exit(code: int | None) -> str:
 
 
 class TrackerProcess:
-    """The seam around a registry tracker that runs in a child process.
+    """The seam around a tracker that runs in a child process, built there from its spec.
 
     The child starts at construction and builds its tracker (and warms it up)
     while the caller goes on, e.g. builds the world; the first ``submit`` (or
@@ -480,12 +477,13 @@ class TrackerProcess:
     Parameters
     ----------
     name : str
-        Registry name (:data:`tracker.registry.TRACKER_NAMES`).
+        Tracker spec (:mod:`tracker.specs`): built-in name, entry-point name or
+        ``package.module:attr``, importable in a fresh interpreter.
     frame_shape : tuple of int
         (H, W, 3) or (H, W) of every frame, px; the ring buffers are this size.
     config : TrackerProcessConfig
     **tracker_kwargs
-        Passed to :func:`tracker.registry.create_tracker` in the child
+        Passed to :func:`tracker.specs.build` in the child
         (``params``, ``cn_table``; they must pickle).
     """
 
@@ -608,7 +606,7 @@ class TrackerProcess:
         self._features = info["features"]
         return info
 
-    def submit(self, k: int, frame: np.ndarray, init_box=None, truth_box=None) -> None:
+    def submit(self, k: int, frame: np.ndarray, init_box=None) -> None:
         """Copy frame ``k`` into the next ring slot and have the child track it.
 
         Returns as soon as the frame is copied: ``frame`` may be overwritten
@@ -622,8 +620,6 @@ class TrackerProcess:
         frame : ndarray, ``frame_shape`` uint8
         init_box : sequence of 4 float, optional
             (x, y, w, h), 1-based px: (re)initialize on this frame.
-        truth_box : sequence of 4 float, optional
-            Ground-truth box, handed to trackers that have a ``truth_box`` attribute.
 
         Raises
         ------
@@ -645,7 +641,7 @@ class TrackerProcess:
             return
         slot = self._next_slot
         np.copyto(np.ndarray(self.frame_shape, np.uint8, buffer=self._segments[slot].buf), frame)
-        self._send(("frame", k, slot, init_box, truth_box), f"sending frame {k}")
+        self._send(("frame", k, slot, init_box), f"sending frame {k}")
         self._in_flight.append((k, None))
         self._next_slot = (slot + 1) % self.config.slots
 

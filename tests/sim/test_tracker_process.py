@@ -21,6 +21,7 @@ from sim.loop.tracker_process import (SINGLE_THREAD_ENV, InlineTracker, TrackerP
 from tests.tracker.synthetic import moving_target_sequence
 from tracker.errors import TrackerInputError, TrackerUnavailableError
 from tracker.registry import create_tracker
+from tracker.specs import build as build_tracker
 from tracker.result import TrackResult
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -195,7 +196,7 @@ def test_the_child_runs_on_one_thread_and_the_parent_environment_is_left_alone(m
 @linux_only
 def test_a_construction_error_is_raised_in_the_parent_and_leaves_nothing_behind():
     with pytest.raises(TrackerUnavailableError) as direct:
-        create_tracker("no_such_tracker")
+        build_tracker("no_such_tracker")
     proc = TrackerProcess("no_such_tracker", (48, 64, 3), COLD)
     names, pid = proc.shm_names, proc.pid
     with pytest.raises(TrackerUnavailableError) as got:

@@ -213,7 +213,11 @@ def test_tracker_input_error_mid_sequence_gets_sequence_and_frame(tmp_path, monk
             return TrackResult(box=(1.0, 1.0, 2.0, 2.0), score=1.0)
 
     _write_dataset(tmp_path, first=3)
-    monkeypatch.setattr(runner, "create_tracker", lambda name, cn_table=None: Refuses())
+    from tracker.specs import TrackerSource
+
+    # a plugin-style spec: resolved by the stub, built by the real tracker.specs.build
+    monkeypatch.setattr(runner, "resolve_tracker",
+                        lambda name: TrackerSource(spec=name, kind="module", origin=name, factory=Refuses))
     (seq,) = load_dataset(tmp_path)
     with pytest.raises(DatasetError) as exc:
         runner.run_benchmark([seq], ["fake"], tmp_path / "out", show_progress=False, log=lambda *_: None)

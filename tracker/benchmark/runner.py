@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import TrackerInputError
-from ..registry import create_tracker
+from ..specs import build as build_tracker
+from ..specs import resolve as resolve_tracker
 from .dataset import Sequence, valid_box_mask
 from .metrics import SequenceScore, score_sequence
 
@@ -102,7 +103,10 @@ def run_benchmark(sequences: list[Sequence], tracker_names: list[str], out_dir: 
                   observer=None) -> dict:
     """Evaluate trackers on sequences and write results under ``out_dir``.
 
-    Writes ``<tracker>/<seq>.txt`` (boxes), ``<tracker>/<seq>_scores.txt``,
+    ``tracker_names`` are tracker specs (:mod:`tracker.specs`); all are
+    resolved and built before the first frame is read. Writes
+    ``<tracker>/<seq>.txt`` (boxes; ``<tracker>`` is the spec as one path
+    component, :attr:`tracker.specs.TrackerSource.slug`), ``<tracker>/<seq>_scores.txt``,
     ``metrics.json``, ``timing.json`` and the precision/success plots.
     Results are written as each sequence finishes, so an interrupted run
     keeps what it produced.
@@ -122,7 +126,8 @@ def run_benchmark(sequences: list[Sequence], tracker_names: list[str], out_dir: 
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    trackers = {name: create_tracker(name, cn_table=cn_table) for name in tracker_names}
+    sources = {name: resolve_tracker(name) for name in tracker_names}  # a spec that names nothing fails first
+    trackers = {name: build_tracker(source, cn_table=cn_table) for name, source in sources.items()}
     scores: dict[str, dict[str, SequenceScore]] = {n: {} for n in tracker_names}
     metrics: dict = {n: {"sequences": {}, "mean": {}, "features": []} for n in tracker_names}
     timing: dict = {"decode": {}, "tracker_fps": {n: {} for n in tracker_names}}
@@ -165,8 +170,9 @@ def run_benchmark(sequences: list[Sequence], tracker_names: list[str], out_dir: 
             boxes[start:] = run.boxes
             track_scores = np.full(len(frames), np.nan)
             track_scores[start:] = run.scores
-            write_boxes(out / name / f"{seq.name}.txt", boxes)
-            np.savetxt(out / name / f"{seq.name}_scores.txt", track_scores, fmt="%.6f")
+            folder = out / sources[name].slug  # a module:attr spec becomes one path component
+            write_boxes(folder / f"{seq.name}.txt", boxes)
+            np.savetxt(folder / f"{seq.name}_scores.txt", track_scores, fmt="%.6f")
             sc = score_sequence(boxes[start:], seq.ground_truth[start:])
             scores[name][seq.name] = sc
             metrics[name]["features"] = list(getattr(tracker, "features", []))

@@ -1,0 +1,1 @@
+"""Implementations of ``uavtrack`` subcommands that have a module of their own (``sim.cli`` parses and dispatches)."""

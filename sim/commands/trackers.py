@@ -1,0 +1,64 @@
+"""``uavtrack trackers``: every tracker this installation can name, where it comes from, and whether it builds here."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from tracker import registry
+from tracker.specs import ENTRY_POINT_GROUP, ORACLE, TrackerSpecError, build, entry_points, resolve
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrackerListing:
+    """One line of the listing."""
+
+    name: str  # the spec that names it
+    source: str  # "built-in", "internal", "entry point"
+    buildable: bool
+    note: str  # what it is, or why it cannot be built
+
+
+def list_trackers(build_plugins: bool = True) -> list[TrackerListing]:
+    """The built-in trackers, the oracle and every installed ``uavtrack.trackers`` entry point.
+
+    Parameters
+    ----------
+    build_plugins : bool
+        Call each plugin's factory to prove it builds (a plugin cannot say
+        otherwise whether its assets are there). Built-ins are judged
+        without building them (:func:`tracker.registry.unavailable_reason`).
+    """
+    rows = []
+    for name in registry.TRACKER_NAMES:
+        reason = registry.unavailable_reason(name)
+        rows.append(TrackerListing(name=name, source="built-in", buildable=reason is None,
+                                   note=reason or registry.DESCRIPTIONS.get(name, "")))
+    rows.append(TrackerListing(name=ORACLE, source="internal", buildable=True,
+                               note="the projected ground-truth box (closed loop only: run, export, sweeps)"))
+    for name, eps in sorted(entry_points().items()):
+        origins = "; ".join(f"{ep.dist.name} {ep.dist.version}: {ep.value}" if ep.dist else ep.value for ep in eps)
+        if name in registry.TRACKER_NAMES or name == ORACLE:
+            rows.append(TrackerListing(name=name, source="entry point", buildable=False,
+                                       note=f"{origins}; shadowed by the built-in of that name (name it as "
+                                            f"{eps[0].value} instead)"))
+            continue
+        try:
+            source = resolve(name)
+            if build_plugins:
+                build(source)
+            rows.append(TrackerListing(name=name, source="entry point", buildable=True, note=source.origin))
+        except TrackerSpecError as exc:
+            reason = str(exc).removeprefix(f"tracker {name!r}: ")
+            rows.append(TrackerListing(name=name, source="entry point", buildable=False, note=reason))
+    return rows
+
+
+def print_trackers(rows: list[TrackerListing]) -> None:
+    width = max(len(r.name) for r in rows)
+    print(f"{'name':<{width}}  {'source':<11}  {'builds':<6}  what / why not")
+    for r in rows:
+        print(f"{r.name:<{width}}  {r.source:<11}  {'yes' if r.buildable else 'no':<6}  {r.note}")
+    if not any(r.source == "entry point" for r in rows):
+        print(f"(no package registers trackers under the {ENTRY_POINT_GROUP} entry points)")
+    print("Any package.module:attr naming a zero-argument callable that returns a tracker works too (source: module); "
+          "uavtrack check-tracker SPEC tries one.")

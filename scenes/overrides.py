@@ -1,4 +1,4 @@
-"""``--set KEY.PATH=VALUE`` arguments: dotted key paths with TOML literal values, for :func:`scenes.loader.load_scene`."""
+"""``--set KEY.PATH=VALUE`` arguments: dotted key paths with TOML literal values, for ``load_scene``."""
 
 from __future__ import annotations
 

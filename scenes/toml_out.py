@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
+import inspect
 import math
 import re
 
@@ -43,6 +45,16 @@ def _value(value, where: str) -> str:
     raise ValueError(f"{where}: a {type(value).__name__} has no TOML form")
 
 
+@functools.cache
+def _field_comments(cls) -> dict[str, str]:
+    """The trailing ``# ...`` comment of each field line in ``cls``'s source (units, meaning); {} without source."""
+    try:
+        source = inspect.getsource(cls)
+    except (OSError, TypeError):
+        return {}
+    return {m.group(1): m.group(2).strip() for m in re.finditer(r"^\s+(\w+)\s*:[^#\n]*#\s?(.*)$", source, re.M)}
+
+
 def _table(obj, path: tuple[str, ...], lines: list[str]) -> None:
     values = [(f.name, getattr(obj, f.name)) for f in dataclasses.fields(obj)]
     if path:
@@ -51,9 +63,11 @@ def _table(obj, path: tuple[str, ...], lines: list[str]) -> None:
         if doc:
             lines.append(f"# {doc[0]}")
         lines.append("[" + ".".join(_key(p) for p in path) + "]")
+    comments = _field_comments(type(obj))
     for name, value in values:
         if not dataclasses.is_dataclass(value):
-            lines.append(f"{_key(name)} = {_value(value, '.'.join(path + (name,)))}")
+            line = f"{_key(name)} = {_value(value, '.'.join(path + (name,)))}"
+            lines.append(f"{line}  # {comments[name]}" if comments.get(name) else line)
     for name, value in values:
         if dataclasses.is_dataclass(value):
             _table(value, path + (name,), lines)
@@ -63,8 +77,9 @@ def dumps(config, header: str = "") -> str:
     """``config`` (a dataclass tree such as :class:`scenes.config.SceneConfig`) as TOML text.
 
     Every field is written, defaults included: scalars and arrays as
-    ``key = value`` lines, nested dataclasses as ``[a.b]`` tables (each headed
-    by the first line of its class docstring as a comment). Floats are written
+    ``key = value`` lines (with the field's comment from the source, its
+    unit), nested dataclasses as ``[a.b]`` tables (each headed by the first
+    line of its class docstring as a comment). Floats are written
     with ``repr``, so they read back bit-identical.
 
     Parameters

@@ -91,7 +91,8 @@ def _describe(exc: BaseException) -> str:
 
 def _callable_or_fail(spec: str, obj, where: str) -> Callable[[], object]:
     if not callable(obj):
-        raise _fail(spec, f"{where} is a {type(obj).__name__}, not a zero-argument callable that returns a tracker")
+        raise _fail(spec, f"{where} is {type(obj).__name__} {obj!r:.40}, not a zero-argument callable that returns "
+                          "a tracker")
     return obj
 
 

@@ -171,11 +171,13 @@ def _boxes(first: _Pass, truth: np.ndarray) -> Check:
     partial = np.isfinite(first.boxes).any(axis=1) & ~np.isfinite(first.boxes).all(axis=1)
     if partial.any():
         k = int(np.argmax(partial))
-        return Check(name="boxes", status="FAIL", detail=f"frame {k}: box {tuple(first.boxes[k])} mixes NaN and numbers")
+        return Check(name="boxes", status="FAIL",
+                     detail=f"frame {k}: box {tuple(first.boxes[k])} mixes NaN and numbers")
     bad_size = finite & ~((on[:, 2] > 0) & (on[:, 3] > 0))
     if bad_size.any():
         k = int(np.argmax(bad_size))
-        return Check(name="boxes", status="FAIL", detail=f"frame {k}: box {tuple(on[k])} has no positive width and height")
+        return Check(name="boxes", status="FAIL",
+                     detail=f"frame {k}: box {tuple(on[k])} has no positive width and height")
     iou = _iou(on[1:], truth[1:])
     centre = on[1:, :2] + on[1:, 2:] / 2 - (truth[1:, :2] + truth[1:, 2:] / 2)
     offset = np.nanmean(centre, axis=0) if finite[1:].any() else np.full(2, math.nan)
@@ -263,10 +265,10 @@ def _speed(first: _Pass, second: _Pass) -> Check:
         return Check(name="speed", status="FAIL", detail="no update completed")
     median = float(np.median(times))
     fps = 1.0 / median if median > 0 else math.inf
+    slow = "" if fps >= 30 else "; slower than the 30 Hz camera: --realtime runs skip frames"
     return Check(name="speed", status="ok" if fps >= 30 else "warn",
                  detail=f"median {fps:.0f} fps ({1e3 * median:.2f} ms an update, {FRAME_HW[1]}x{FRAME_HW[0]} frames, "
-                        f"{TARGET_SIDE_PX} px target)" + ("" if fps >= 30 else
-                                                          "; slower than the 30 Hz camera: --realtime runs skip frames"))
+                        f"{TARGET_SIDE_PX} px target){slow}")
 
 
 def check_tracker(spec: str, spawn: bool = True, cn_table="auto") -> tuple[TrackerSource, list[Check]]:

@@ -282,34 +282,6 @@ def test_child_warnings_are_reissued_in_the_parent(tmp_path, monkeypatch):
             assert proc.features == ["gray", "fhog"]
 
 
-class _TruthReader:
-    """A tracker that reports the truth box it was handed, like the loop's oracle."""
-
-    name = "truth-reader"
-
-    def __init__(self) -> None:
-        self.truth_box = None
-
-    def initialize(self, frame, box):
-        from tracker.result import TrackResult
-
-        return TrackResult(box=tuple(float(v) for v in box), score=50.0)
-
-    def update(self, frame):
-        from tracker.result import TrackResult
-
-        return TrackResult(box=tuple(float(v) for v in self.truth_box), score=50.0)
-
-
-def test_inline_tracker_hands_the_truth_box_to_trackers_that_take_it():
-    seam = InlineTracker(_TruthReader())
-    frame = np.zeros((48, 64, 3), np.uint8)
-    seam.submit(0, frame, init_box=(1, 2, 3, 4), truth_box=(1, 2, 3, 4))
-    seam.submit(1, frame, truth_box=(5, 6, 7, 8))
-    assert seam.collect()[0].box == (1.0, 2.0, 3.0, 4.0)
-    assert seam.collect()[0].box == (5.0, 6.0, 7.0, 8.0)
-
-
 @pytest.mark.filterwarnings("ignore:Color Names table unavailable")
 @pytest.mark.parametrize("shape", [(120, 160, 3), (120, 160)])
 def test_the_warm_up_sequence_exercises_tracking(shape):

@@ -1,0 +1,81 @@
+"""``--set KEY.PATH=VALUE`` parsing and ``uavtrack scenes show``: resolved scenes as TOML that load back to the same config."""
+
+from __future__ import annotations
+
+import dataclasses
+import tomllib
+
+import pytest
+
+from scenes.config import SceneConfig
+from scenes.loader import SceneError, list_scene_names, load_scene, scene_from_dict
+from scenes.overrides import parse_assignment, parse_assignments
+from scenes.toml_out import dumps
+from sim.cli import main
+from sim.commands.scenes_show import show_scene
+
+
+@pytest.mark.parametrize("name", list_scene_names())
+def test_every_shipped_scene_prints_as_toml_that_loads_back_to_the_same_config(name):
+    cfg = load_scene(name)
+    text = show_scene(name, {})
+    assert scene_from_dict(tomllib.loads(text), "<printed>") == cfg
+    # every field of every table is written, defaults included
+    data = tomllib.loads(text)
+    for f in dataclasses.fields(SceneConfig):
+        assert f.name in data, f.name
+
+
+def test_overrides_apply_and_round_trip():
+    sets = parse_assignments(["camera.width=320", "vehicle.start_pos_m=[-14.0, -21.75, 20.0]",
+                              'flight.chase.mode="orbit"', "camera.width=352"])
+    assert sets == {"vehicle.start_pos_m": [-14.0, -21.75, 20.0], "flight.chase.mode": "orbit", "camera.width": 352}
+    cfg = load_scene("chase_car", sets)
+    assert (cfg.camera.width, cfg.vehicle.start_pos_m, cfg.flight.chase.mode) == (352, (-14.0, -21.75, 20.0), "orbit")
+    assert scene_from_dict(tomllib.loads(show_scene("chase_car", sets)), "<printed>") == cfg
+
+
+def test_the_emitter_escapes_strings_and_keeps_floats_exact():
+    base = load_scene("chase_car")
+    cfg = dataclasses.replace(base, description='quote " back\\slash\ttab\nline \x7f é',
+                              environment=dataclasses.replace(base.environment, haze=0.1 + 0.2))
+    back = scene_from_dict(tomllib.loads(dumps(cfg)), "<printed>")
+    assert back == cfg and back.environment.haze == 0.1 + 0.2 != 0.3
+
+
+@pytest.mark.parametrize("arg,message", [
+    ("camera.width", "--set camera.width: expected KEY.PATH=VALUE"),
+    ("camera..width=3", "'camera..width' is not a dotted key path"),
+    ("flight.chase.mode=orbit", "flight.chase.mode: 'orbit' is not a TOML value (a string needs quotes: "
+                                "flight.chase.mode='\"orbit\"')"),
+    ("camera.width=3\nseed = 4", "camera.width: '3\\nseed = 4' is not a single TOML value"),
+])
+def test_malformed_assignments_are_refused_naming_the_argument(arg, message):
+    with pytest.raises(SceneError) as exc:
+        parse_assignment(arg)
+    assert message in str(exc.value) and "\n" not in str(exc.value)
+
+
+def _one_line(capfd):
+    err = [ln for ln in capfd.readouterr().err.splitlines() if ln.strip()]
+    assert len(err) == 1, err
+    return err[0]
+
+
+def test_scenes_show_prints_the_resolved_scene(capfd):
+    assert main(["scenes", "show", "occlusion", "--set", "camera.width=320"]) == 0
+    out = capfd.readouterr().out
+    assert out.startswith("# occlusion: ") and "with --set camera.width=320" in out
+    assert scene_from_dict(tomllib.loads(out), "<printed>") == load_scene("occlusion", {"camera.width": 320})
+
+
+@pytest.mark.parametrize("args,names", [
+    (["--set", "camera.widht=320"], ["camera.widht", "unknown key"]),
+    (["--set", "camera.width=20"], ["camera.width", "must be in [160, 4096]"]),
+    (["--set", "camera.width=wide"], ["camera.width", "not a TOML value"]),
+    (["--set", 'camera.width="320"'], ["camera.width", "expected an integer"]),
+])
+def test_scenes_show_refuses_bad_overrides_in_one_line(capfd, args, names):
+    assert main(["scenes", "show", "chase_car", *args]) == 2
+    line = _one_line(capfd)
+    assert line.startswith("uavtrack scenes: error: ") and all(n in line for n in names), line

@@ -139,6 +139,10 @@ def _track(tracker, frames: list[np.ndarray], init_box) -> _Pass:
     return run
 
 
+def _fmt_box(box) -> str:
+    return "(" + ", ".join(f"{float(v):.2f}" for v in box) + ")"
+
+
 def _iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """IoU of (N, 4) x, y, w, h boxes; 0 where ``a`` has no box."""
     x1, y1 = np.maximum(a[:, 0], b[:, 0]), np.maximum(a[:, 1], b[:, 1])
@@ -172,12 +176,12 @@ def _boxes(first: _Pass, truth: np.ndarray) -> Check:
     if partial.any():
         k = int(np.argmax(partial))
         return Check(name="boxes", status="FAIL",
-                     detail=f"frame {k}: box {tuple(first.boxes[k])} mixes NaN and numbers")
+                     detail=f"frame {k}: box {_fmt_box(first.boxes[k])} mixes NaN and numbers")
     bad_size = finite & ~((on[:, 2] > 0) & (on[:, 3] > 0))
     if bad_size.any():
         k = int(np.argmax(bad_size))
         return Check(name="boxes", status="FAIL",
-                     detail=f"frame {k}: box {tuple(on[k])} has no positive width and height")
+                     detail=f"frame {k}: box {_fmt_box(on[k])} has no positive width and height")
     iou = _iou(on[1:], truth[1:])
     centre = on[1:, :2] + on[1:, 2:] / 2 - (truth[1:, :2] + truth[1:, 2:] / 2)
     offset = np.nanmean(centre, axis=0) if finite[1:].any() else np.full(2, math.nan)
@@ -206,7 +210,7 @@ def _determinism(tracker, first: _Pass, second: _Pass) -> Check:
         return Check(name="determinism", status="ok", detail=f"passes differ from frame {k}, as its "
                                                              "deterministic = False declares (runs are not repeatable)")
     return Check(name="determinism", status="FAIL",
-                 detail=f"two passes differ from frame {k} (box {tuple(first.boxes[k])} vs {tuple(second.boxes[k])}); "
+                 detail=f"two passes differ from frame {k} (box {_fmt_box(first.boxes[k])} vs {_fmt_box(second.boxes[k])}); "
                         "set deterministic = False on the tracker if that is expected")
 
 

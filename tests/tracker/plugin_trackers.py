@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 
+import cv2
 import numpy as np
 
 from tracker.result import TrackResult
@@ -40,12 +41,30 @@ class TruthPeeker(Follower):
         return TrackResult(box=self.box, score=0.0 if self.received else 1.0)
 
 
-class Jittery(Follower):
+class Matcher(Follower):
+    """Finds the first frame's patch anywhere in each frame (exhaustive squared-difference search)."""
+
+    def initialize(self, frame, box):
+        x, y, w, h = (int(round(v)) for v in box)
+        self.template = frame[y - 1:y - 1 + h, x - 1:x - 1 + w].copy()
+        return super().initialize(frame, box)
+
+    def update(self, frame):
+        x0, y0 = max(int(self.box[0]) - 1 - 16, 0), max(int(self.box[1]) - 1 - 16, 0)  # a window +-16 px around
+        th, tw = self.template.shape[:2]
+        window = frame[y0:y0 + th + 32, x0:x0 + tw + 32]
+        _, _, (x, y), _ = cv2.minMaxLoc(cv2.matchTemplate(window, self.template, cv2.TM_SQDIFF))
+        self.box = (x0 + x + 1.0, y0 + y + 1.0) + self.box[2:]
+        return TrackResult(box=self.box, score=1.0)
+
+
+class Jittery(Matcher):
     """Claims to be deterministic (by default) but adds fresh OS randomness to its box."""
 
     def update(self, frame):
+        box = super().update(frame).box
         dx = int.from_bytes(os.urandom(1), "little") / 255.0
-        return TrackResult(box=(self.box[0] + dx,) + self.box[1:], score=1.0)
+        return TrackResult(box=(box[0] + dx,) + box[1:], score=1.0)
 
 
 class TupleResult(Follower):
@@ -74,3 +93,12 @@ def failing_factory():
 
 
 NOT_CALLABLE = 42
+
+
+def parent_only():
+    """Builds in the process that names it, never in a spawned one (state a child does not inherit)."""
+    import multiprocessing
+
+    if multiprocessing.parent_process() is not None:
+        raise RuntimeError("needs the session's display, which spawned processes do not get")
+    return Follower()

@@ -4,9 +4,10 @@ Usage: python benchmarks/fidelity.py [--data DIR] [--trackers a,b]
 
 Needs ``reference_cpcf_matlab/`` in the data folder. Prints, per sequence,
 the mean IoU of each tracker's boxes to MATLAB's, frame-2 PSRM against the
-stored one, and OTB precision/AUC against the ground truth. Any registry
-name works (``--trackers cpcf,nanotrack`` for the accuracy table); the IoU
-and PSRM columns only mean something for the CPCF family.
+stored one, and OTB precision/AUC against the ground truth. Any tracker spec
+(built-in, plugin or module:attr) works (``--trackers cpcf,nanotrack`` for
+the accuracy table); the IoU and PSRM columns only mean something for the
+CPCF family.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from tracker.benchmark import load_dataset, overlaps, read_boxes, score_sequence  # noqa: E402
 from tracker.benchmark.runner import run_tracker  # noqa: E402
-from tracker.registry import create_tracker  # noqa: E402
+from tracker.specs import build as build_tracker  # noqa: E402
 
 
 def main() -> int:
@@ -44,7 +45,7 @@ def main() -> int:
         s = score_sequence(ref, seq.ground_truth)
         rows["matlab"].append((1.0, s.precision, s.auc))
         for name in names:
-            run = run_tracker(create_tracker(name), frames, seq.ground_truth[0])
+            run = run_tracker(build_tracker(name), frames, seq.ground_truth[0])
             iou = float(overlaps(run.boxes, ref).mean())
             sc = score_sequence(run.boxes, seq.ground_truth)
             rows[name].append((iou, sc.precision, sc.auc))

@@ -41,7 +41,7 @@ from tracker import cpcf, scale, solver  # noqa: E402
 from tracker.benchmark import load_dataset  # noqa: E402
 from tracker.benchmark.runner import run_tracker  # noqa: E402
 from tracker.features import FeatureExtractor  # noqa: E402
-from tracker.registry import create_tracker  # noqa: E402
+from tracker.specs import build as build_tracker  # noqa: E402
 
 
 class StageClock:
@@ -117,9 +117,9 @@ def main() -> int:
     totals: dict[str, float] = {}
     for seq in sequences:
         frames = seq.load_frames()
-        run_tracker(create_tracker(args.tracker), frames[:3], seq.ground_truth[0])  # warm-up (numba cache)
+        run_tracker(build_tracker(args.tracker), frames[:3], seq.ground_truth[0])  # warm-up (numba cache)
         clock.seconds.clear()
-        tracker = create_tracker(args.tracker)
+        tracker = build_tracker(args.tracker)
         tracker.initialize(frames[0], seq.ground_truth[0])
         clock.seconds.clear()  # updates only
         t0 = clock.clock()

@@ -24,7 +24,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from tracker.benchmark import load_dataset, overlaps  # noqa: E402
 from tracker.benchmark.runner import run_tracker  # noqa: E402
-from tracker.registry import create_tracker  # noqa: E402
+from tracker.specs import build as build_tracker  # noqa: E402
 
 ABSENT_FRAMES = 60
 
@@ -55,7 +55,7 @@ def main() -> int:
     for name in args.trackers.split(","):
         on, drift, lost, absent = [], [], [], []
         for i, seq in enumerate(sequences):
-            run = run_tracker(create_tracker(name), frames[seq.name], seq.ground_truth[0])
+            run = run_tracker(build_tracker(name), frames[seq.name], seq.ground_truth[0])
             gt = seq.ground_truth[1:]
             scores, boxes = run.scores[1:], run.boxes[1:]
             valid = np.all(np.isfinite(gt), axis=1)
@@ -66,7 +66,7 @@ def main() -> int:
             lost += list(scores[valid & (iou < 0.1)])
             # Target absent: start here, then watch another sequence's scene.
             other = frames[sequences[(i + 1) % len(sequences)].name]
-            tracker = create_tracker(name)
+            tracker = build_tracker(name)
             first = frames[seq.name][0]
             tracker.initialize(first, seq.ground_truth[0])
             size = (first.shape[1], first.shape[0])

@@ -45,9 +45,10 @@ import numpy as np  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 from tracker.benchmark import load_dataset  # noqa: E402
-from tracker.errors import AssetError  # noqa: E402
+from tracker.errors import TrackerError  # noqa: E402
 from tracker.nanotrack import find_weights  # noqa: E402
-from tracker.registry import available_trackers, create_tracker  # noqa: E402
+from tracker.registry import available_trackers  # noqa: E402
+from tracker.specs import build as build_tracker  # noqa: E402
 
 DEFAULT_TRACKERS = ("cpcf", "cpcf_paper", "srdcf", "nanotrack", "mil", "csrt", "kcf")
 WARMUP_FRAMES = 4
@@ -122,7 +123,7 @@ def timed_run(tracker, frames: list[np.ndarray], box) -> TimedRun:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--data", default=os.environ.get("UAVTRACK_UAV123"))
-    parser.add_argument("--trackers", default=None, help=f"comma-separated (default: those of {','.join(DEFAULT_TRACKERS)} available)")
+    parser.add_argument("--trackers", default=None, help=f"comma-separated tracker specs (default: those of {','.join(DEFAULT_TRACKERS)} available)")
     parser.add_argument("--repeats", type=int, default=2, help="passes per tracker and sequence; the fastest is kept")
     parser.add_argument("--peer", default="mil", help="tracker the ratios are taken against (default mil)")
     parser.add_argument("--startup", action="store_true", help="also time a fresh process to its first CPCF update")
@@ -139,8 +140,8 @@ def main() -> int:
         skipped.append("nanotrack (no weights: set UAVTRACK_NANOTRACK or run 'uavtrack assets fetch nanotrack')")
     try:
         for name in names:
-            create_tracker(name)  # fail here, in one line, rather than mid-run
-    except AssetError as exc:
+            build_tracker(name)  # fail here, in one line, rather than mid-run
+    except TrackerError as exc:
         print(f"tracker_speed: {exc}", file=sys.stderr)
         return 2
     sequences = load_dataset(args.data)
@@ -157,11 +158,11 @@ def main() -> int:
     for seq in sequences:
         fr, box = frames[seq.name], seq.ground_truth[0]
         for name in names:
-            timed_run(create_tracker(name), fr[:WARMUP_FRAMES], box)
+            timed_run(build_tracker(name), fr[:WARMUP_FRAMES], box)
         best: dict[str, TimedRun] = {}
         for _ in range(args.repeats):
             for name in names:
-                run = timed_run(create_tracker(name), fr, box)
+                run = timed_run(build_tracker(name), fr, box)
                 if name not in best or run.fps > best[name].fps:
                     best[name] = run
                 per_seq_cpu[name][seq.name] = max(per_seq_cpu[name].get(seq.name, 0.0), run.cpu_fps)

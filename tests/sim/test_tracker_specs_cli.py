@@ -150,3 +150,12 @@ def test_check_tracker_flags_a_score_off_the_confidence_scale_and_a_tracker_a_ch
 def test_check_tracker_refuses_an_unbuildable_spec_like_every_command(capfd):
     assert main(["check-tracker", f"{PLUGINS}:NoUpdate"]) == 2
     assert "without update" in _one_error(capfd, "check-tracker")
+
+
+@pytest.mark.rendering
+def test_export_flies_a_module_spec_tracker_with_overrides(tmp_path):
+    out = tmp_path / "data"
+    assert main(["export", "chase_car", *TINY_SETS, "--tracker", f"{PLUGINS}:Matcher", "--frames", "6",
+                 "--out", str(out)]) == 0
+    assert len((out / "anno" / "chase_car.txt").read_text().splitlines()) == 6
+    assert len(list((out / "data_seq" / "chase_car").glob("*.jpg"))) == 6

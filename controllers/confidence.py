@@ -43,7 +43,7 @@ class ConfidenceParams:
 
 
 def tracker_family(name: str) -> str:
-    """"psrm", "found_flag", "siamese", "oracle" or "score" for a tracker registry name (or "score").
+    """"psrm", "found_flag", "siamese" or "oracle" for a tracker registry name; "score" for "score".
 
     Raises
     ------

@@ -155,7 +155,7 @@ def _iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.where(np.isfinite(iou), iou, 0.0)
 
 
-def _interface(source: TrackerSource, tracker, first: _Pass) -> Check:
+def _interface(tracker, first: _Pass) -> Check:
     if first.error is not None:
         return Check(name="interface", status="FAIL", detail=first.error)
     if first.malformed is not None:
@@ -165,8 +165,7 @@ def _interface(source: TrackerSource, tracker, first: _Pass) -> Check:
     if callable(getattr(tracker, "confidence", None)):
         own.append("confidence()")
     return Check(name="interface", status="ok",
-                 detail=f"{source.kind} {source.origin}; initialize/update return TrackResult; optional members: "
-                        f"{', '.join(own) or 'none'}")
+                 detail=f"initialize/update return TrackResult; optional members: {', '.join(own) or 'none'}")
 
 
 def _boxes(first: _Pass, truth: np.ndarray) -> Check:
@@ -287,7 +286,7 @@ def check_tracker(spec: str, spawn: bool = True, cn_table="auto") -> tuple[Track
     frames, truth = synthetic_sequence()
     tracker = build(source, cn_table=cn_table)
     first = _track(tracker, frames, truth[0])
-    checks = [_interface(source, tracker, first)]
+    checks = [_interface(tracker, first)]
     if checks[0].status == "FAIL":
         return source, checks
     second = _track(build(source, cn_table=cn_table), frames, truth[0])

@@ -4,7 +4,7 @@ A sweep file (TOML)::
 
     name = "vibration"
     base_scene = "vibration"
-    trackers = ["cpcf", "cpcf_paper", "srdcf", "mil"]   # tracker specs (tracker.specs): built-in, plugin, module:attr
+    trackers = ["cpcf", "cpcf_paper", "srdcf", "mil"]   # tracker specs: built-in, plugin or module:attr
     baseline = "srdcf"                 # optional (default: the first tracker): paired differences against it
     contrasts = [["cpcf_paper", "cpcf"]]   # optional further (tracker, reference) paired comparisons
     seeds = [1, 2, 3]                  # every tracker runs every cell with these seeds (paired design)

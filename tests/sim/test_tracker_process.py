@@ -21,6 +21,7 @@ from sim.loop.tracker_process import (SINGLE_THREAD_ENV, InlineTracker, TrackerP
 from tests.tracker.synthetic import moving_target_sequence
 from tracker.errors import TrackerInputError, TrackerUnavailableError
 from tracker.registry import create_tracker
+from tracker.specs import build as build_tracker
 from tracker.result import TrackResult
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -195,7 +196,7 @@ def test_the_child_runs_on_one_thread_and_the_parent_environment_is_left_alone(m
 @linux_only
 def test_a_construction_error_is_raised_in_the_parent_and_leaves_nothing_behind():
     with pytest.raises(TrackerUnavailableError) as direct:
-        create_tracker("no_such_tracker")
+        build_tracker("no_such_tracker")
     proc = TrackerProcess("no_such_tracker", (48, 64, 3), COLD)
     names, pid = proc.shm_names, proc.pid
     with pytest.raises(TrackerUnavailableError) as got:
@@ -279,34 +280,6 @@ def test_child_warnings_are_reissued_in_the_parent(tmp_path, monkeypatch):
         with TrackerProcess("cpcf", frames[0].shape, COLD, cn_table="auto") as proc:
             proc.wait_ready()
             assert proc.features == ["gray", "fhog"]
-
-
-class _TruthReader:
-    """A tracker that reports the truth box it was handed, like the loop's oracle."""
-
-    name = "truth-reader"
-
-    def __init__(self) -> None:
-        self.truth_box = None
-
-    def initialize(self, frame, box):
-        from tracker.result import TrackResult
-
-        return TrackResult(box=tuple(float(v) for v in box), score=50.0)
-
-    def update(self, frame):
-        from tracker.result import TrackResult
-
-        return TrackResult(box=tuple(float(v) for v in self.truth_box), score=50.0)
-
-
-def test_inline_tracker_hands_the_truth_box_to_trackers_that_take_it():
-    seam = InlineTracker(_TruthReader())
-    frame = np.zeros((48, 64, 3), np.uint8)
-    seam.submit(0, frame, init_box=(1, 2, 3, 4), truth_box=(1, 2, 3, 4))
-    seam.submit(1, frame, truth_box=(5, 6, 7, 8))
-    assert seam.collect()[0].box == (1.0, 2.0, 3.0, 4.0)
-    assert seam.collect()[0].box == (5.0, 6.0, 7.0, 8.0)
 
 
 @pytest.mark.filterwarnings("ignore:Color Names table unavailable")

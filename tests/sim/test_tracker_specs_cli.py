@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+import sim.experiments.export  # noqa: F401  (imported now, it binds the real ClosedLoop before a test patches it)
 import sim.loop.runner as runner_mod
 from scenes.loader import SceneError, load_scene
 from sim.cli import main

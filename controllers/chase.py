@@ -32,11 +32,14 @@ class ConstantVelocityKF:
         Process noise spectral density of the acceleration, (m/s^2)^2 s.
     meas_noise_m : float
         Default position measurement standard deviation, m.
+    init_vel_std : float
+        Velocity standard deviation of the first fix (which starts the filter at rest), m/s.
     """
 
-    def __init__(self, accel_noise: float = 4.0, meas_noise_m: float = 0.8) -> None:
+    def __init__(self, accel_noise: float = 4.0, meas_noise_m: float = 0.8, init_vel_std: float = 2.0) -> None:
         self.q = accel_noise
         self.r = meas_noise_m**2
+        self.init_vel_var = init_vel_std**2
         self._H = np.hstack([np.eye(3), np.zeros((3, 3))])
         self.reset()
 
@@ -86,7 +89,7 @@ class ConstantVelocityKF:
         r = self.r if meas_std_m is None else meas_std_m**2
         if self.x is None:
             self.x = np.concatenate([z, np.zeros(3)])
-            self.P = np.diag([r] * 3 + [4.0] * 3)
+            self.P = np.diag([r] * 3 + [self.init_vel_var] * 3)
             return
         H = self._H
         S = self.P[0:3, 0:3] + r * np.eye(3)

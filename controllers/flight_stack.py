@@ -19,7 +19,6 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .chase import ChaseController, ChaseParams, ConstantVelocityKF, ground_intersection, range_from_size
-from .confidence import ConfidenceParams, normalised_confidence, tracker_family
 from .gimbal import GimbalController, GimbalGains, pixel_to_ray
 from .safety import Airspace, SafetyEnvelope, SafetyParams
 from .target_prior import TargetPrior
@@ -54,7 +53,6 @@ class FlightStackParams:
     gimbal: GimbalGains = field(default_factory=GimbalGains)
     chase: ChaseParams = field(default_factory=ChaseParams)
     estimator: EstimatorParams = field(default_factory=EstimatorParams)
-    confidence: ConfidenceParams = field(default_factory=ConfidenceParams)
     loss: LossParams = field(default_factory=LossParams)
     search: SearchParams = field(default_factory=SearchParams)
     safety: SafetyParams = field(default_factory=SafetyParams)
@@ -112,7 +110,11 @@ class Measurement:
     box : ndarray, shape (4,)
         x, y, w, h, 1-based px; NaN when the tracker gave no box.
     score : float
-        The tracker's raw score (NaN if none).
+        The tracker's raw score (NaN if none), kept for the record only.
+    confidence : float
+        The tracker's own confidence in the box, 0 (no evidence of the target)
+        to 1 (sure); what the stack judges. Values outside [0, 1] are
+        clipped and NaN is 0.
     cam_pos : ndarray, shape (3,)
         Camera position at exposure, m (world).
     cam_rot : ndarray, shape (3, 3)
@@ -123,6 +125,7 @@ class Measurement:
     available_time: float
     box: np.ndarray
     score: float
+    confidence: float
     cam_pos: np.ndarray
     cam_rot: np.ndarray
 
@@ -153,8 +156,8 @@ class Telemetry:
     setpoint_vel: np.ndarray  # (3,) last velocity feed-forward, m/s
     gimbal_errors: np.ndarray  # (2,) last horizontal, vertical aim errors, rad
     gimbal_rates: np.ndarray  # (2,) last commanded pan, tilt rates, rad/s
-    confidence: float  # normalised confidence of the latest measurement, 0-1 (NaN before one)
-    verdict: str  # how the latest measurement was judged ("ok", "weak", "gate", "implausible: ...")
+    confidence: float  # confidence of the latest measurement, 0-1 (NaN before one)
+    verdict: str  # how the latest measurement was judged ("ok", "weak", "gate", "implausible: ...", "size", ...)
 
 
 @dataclass(frozen=True)
@@ -167,6 +170,14 @@ class Command:
 
 
 _NAN3 = np.full(3, math.nan)
+_HORIZONTAL = [0, 1, 3, 4]  # x, y, vx, vy in the filters' state
+_EXTENT_BLEND = 0.1  # weight of each accepted measurement in the remembered target size
+
+
+def _unit_interval(value: float) -> float:
+    """A confidence clipped to [0, 1], NaN as 0."""
+    v = float(value)
+    return 0.0 if math.isnan(v) else min(max(v, 0.0), 1.0)
 
 
 class FlightStack:
@@ -179,15 +190,19 @@ class FlightStack:
     airspace : Airspace
     target_kind : str
         "car", "person" or "drone" (picks the target prior).
-    tracker : str
-        Tracker registry name (picks the confidence mapping).
+    confidence_is_evidence : bool
+        Whether the tracker's confidence says its box is on the target (its
+        ``confidence_is_evidence``, :mod:`tracker.confidence`). False for
+        trackers that only report found or lost: a recovery then needs
+        ``recover_after_found_only_s`` of evidence, and a candidate that
+        cannot be told from the static background does not count.
     """
 
-    def __init__(self, params: FlightStackParams, platform: Platform, airspace: Airspace, target_kind: str,
-                 tracker: str) -> None:
+    def __init__(self, params: FlightStackParams, platform: Platform, airspace: Airspace, target_kind: str, *,
+                 confidence_is_evidence: bool = True) -> None:
         self.params = params
         self.platform = platform
-        self.family = tracker_family(tracker)
+        self.confidence_is_evidence = bool(confidence_is_evidence)
         self.target = params.prior.of(target_kind)
         self.position_ctrl = PositionController(platform.mass_kg, params.vehicle,
                                                 max_thrust_n=4 * platform.max_rotor_thrust_n)
@@ -196,10 +211,12 @@ class FlightStack:
         self.gimbal = GimbalController(params.gimbal)
         self.chase = ChaseController(params.chase)
         self.envelope = SafetyEnvelope(params.safety, airspace)
-        self.policy = TrackLossPolicy(params.loss)
+        self.policy = TrackLossPolicy(params.loss, recover_after_s=params.loss.recover_after_s
+                                      if self.confidence_is_evidence else params.loss.recover_after_found_only_s)
         est = params.estimator
         self.kf = ConstantVelocityKF(accel_noise=est.accel_noise, meas_noise_m=est.meas_std_m)
-        self._candidate = ConstantVelocityKF(accel_noise=est.accel_noise, meas_noise_m=est.meas_std_m)
+        self._candidate = ConstantVelocityKF(accel_noise=est.accel_noise, meas_noise_m=est.meas_std_m,
+                                             init_vel_std=params.prior.of(target_kind).max_speed_mps)
         self.events: list[TrackEvent] = []
         self.reset_state()
 
@@ -210,6 +227,7 @@ class FlightStack:
         self._hold: np.ndarray | None = None  # hold position (acquire, search), m
         self._hold_yaw = 0.0
         self._anchor: tuple[float, np.ndarray] | None = None  # (frame time, estimate) at the loss
+        self._extent_m = math.nan  # the target's apparent size (box extent at its range) while tracked, m
         self._scan_bearing = (0.0, 0.0)  # pan, tilt joint angles towards the last estimate at the loss, rad
         self._search_t0 = 0.0
         self._last_state: VehicleState | None = None
@@ -254,7 +272,7 @@ class FlightStack:
     def observe(self, m: Measurement) -> TrackEvent | None:
         """Judge and use one measurement at its availability time; returns a lost/recovered event or None."""
         lp = self.params.loss
-        conf = normalised_confidence(self.family, m.score, self.params.confidence)
+        conf = _unit_interval(m.confidence)
         position, std, reason = self.hypothesis(m)
         self.confidence = conf
         if self.policy.lost:
@@ -263,6 +281,7 @@ class FlightStack:
             if position is not None and conf >= lp.min_confidence:
                 self.kf.update(position, std)
                 self._kf_time = m.frame_time
+                self._remember_extent(m, position)
                 self.mode = "chase"
             self.verdict = reason if position is None else ("ok" if conf >= lp.min_confidence else "weak")
             return None
@@ -276,6 +295,8 @@ class FlightStack:
         if reason == "ok":
             reason = self._fuse_if_physical(position, std, m.frame_time)
         good = reason == "ok"
+        if good:
+            self._remember_extent(m, position)
         self.verdict = reason
         event = self.policy.update(time=m.available_time, frame_time=m.frame_time, good=good, score=m.score,
                                    confidence=conf, reason=reason)
@@ -283,35 +304,26 @@ class FlightStack:
             self._enter_search(event)
         return self._emit(event)
 
+    def _extent_of(self, m: Measurement, position: np.ndarray) -> float:
+        """The box's largest side at the range of ``position``, m (NaN for airborne targets, ranged by size)."""
+        if self.target.airborne:
+            return math.nan
+        return float(max(m.box[2], m.box[3]) * np.linalg.norm(position - m.cam_pos) / self.platform.fx)
+
+    def _remember_extent(self, m: Measurement, position: np.ndarray) -> None:
+        extent = self._extent_of(m, position)
+        if math.isfinite(extent):
+            old = self._extent_m
+            self._extent_m = extent if not math.isfinite(old) else old + _EXTENT_BLEND * (extent - old)
+
     def _observe_lost(self, m: Measurement, conf: float, position, std: float, reason: str) -> TrackEvent | None:
-        lp = self.params.loss
-        anchor_t, anchor_pos = self._anchor
-        candidate = False
         if position is not None:
-            reach = lp.recover_gate_m + self.target.max_speed_mps * max(m.frame_time - anchor_t, 0.0)
-            if conf < lp.recover_confidence:
-                reason = "weak"
-            elif np.linalg.norm((position - anchor_pos)[:2]) > reach:
-                reason = "gate"
-            else:
-                candidate = True
-        if candidate:
-            cand = self._candidate
-            if cand.initialised and m.frame_time - self._cand_time <= lp.candidate_gap_s:
-                cand.predict(m.frame_time - self._cand_time)
-                consistent = cand.mahalanobis2(position, std) <= lp.gate_chi2
-            else:
-                consistent = False
-            if not consistent:  # a new candidate track starts here
-                cand.reset()
-                self.policy.restart_run()
-            self._fuse(cand, position, std)
-            self._cand_time = m.frame_time
+            reason = self._recovery_evidence(m, conf, position, std)
         else:
             self._candidate.reset()
         self.verdict = reason
-        event = self.policy.update(time=m.available_time, frame_time=m.frame_time, good=candidate, score=m.score,
-                                   confidence=conf, reason=reason)
+        event = self.policy.update(time=m.available_time, frame_time=m.frame_time, good=reason == "ok",
+                                   score=m.score, confidence=conf, reason=reason)
         if event is not None:  # recovered: the candidate track becomes the target estimate
             self.kf.x, self.kf.P = self._candidate.x.copy(), self._candidate.P.copy()
             self._kf_time = self._cand_time
@@ -321,15 +333,92 @@ class FlightStack:
             self.mode = "chase"
         return self._emit(event)
 
+    def _recovery_evidence(self, m: Measurement, conf: float, position: np.ndarray, std: float) -> str:
+        """Whether a measurement while lost is evidence of the target: "ok", or why not.
+
+        In order: confident enough (``recover_confidence``); within reach of
+        the estimate at the loss at the target's top speed ("gate"); a box
+        whose size at its range agrees with the target's size while it was
+        tracked ("size"); then it joins the candidate track (a new one when it
+        is not consistent with it), and that track's position and velocity
+        must agree with the target's motion predicted since the loss
+        ("motion"). For a tracker whose confidence is no evidence, the
+        candidate must also be seen to move ("static": its box stuck on the
+        background is the usual way such a tracker is wrong). The policy
+        recovers after a run of "ok" lasting ``recover_after_s``
+        (``recover_after_found_only_s`` for such trackers).
+        """
+        lp = self.params.loss
+        anchor_t, anchor_pos = self._anchor
+        cand = self._candidate
+        if conf < lp.recover_confidence:
+            cand.reset()
+            return "weak"
+        reach = lp.recover_gate_m + self.target.max_speed_mps * max(m.frame_time - anchor_t, 0.0)
+        if np.linalg.norm((position - anchor_pos)[:2]) > reach:
+            cand.reset()
+            return "gate"
+        extent = self._extent_of(m, position)
+        if math.isfinite(extent) and math.isfinite(self._extent_m):
+            if not 1.0 / lp.recover_size_ratio <= extent / self._extent_m <= lp.recover_size_ratio:
+                cand.reset()
+                return "size"
+        consistent = False
+        if cand.initialised and m.frame_time - self._cand_time <= lp.candidate_gap_s:
+            cand.predict(m.frame_time - self._cand_time)
+            consistent = cand.mahalanobis2(position, std) <= lp.gate_chi2
+        if not consistent:  # a new candidate track starts here
+            cand.reset()
+            self.policy.restart_run()
+        self._fuse(cand, position, std)
+        self._cand_time = m.frame_time
+        if self._prediction_distance2(m.frame_time) > lp.recover_gate_chi2:
+            return "motion"
+        if not self.confidence_is_evidence and self._candidate_speed2() < lp.recover_moving_chi2:
+            return "static"
+        return "ok"
+
+    def _prediction_distance2(self, t: float) -> float:
+        """Squared Mahalanobis distance of the candidate's horizontal position and velocity from the prediction.
+
+        The prediction is the target filter run forward from its last fix to
+        ``t`` (4 dof: x, y, vx, vy). Its covariance also holds the turns the
+        prior allows at the predicted speed over that time, as a 3-sigma bound
+        on the velocity (and half of it times the time on the position): the
+        constant-velocity model alone would refuse a car found again after a
+        corner.
+        """
+        span = max(t - self._kf_time, 0.0)
+        xp, Pp = self.kf.predicted(span)
+        cand = self._candidate
+        idx = _HORIZONTAL
+        y = (cand.x - xp)[idx]
+        S = (cand.P + Pp)[np.ix_(idx, idx)]
+        sigma_turn = self.target.turn_velocity_change(float(np.hypot(xp[3], xp[4])), span) / 3.0
+        S[0:2, 0:2] += (sigma_turn * span / 2) ** 2 * np.eye(2)
+        S[2:4, 2:4] += sigma_turn**2 * np.eye(2)
+        return float(y @ np.linalg.solve(S, y))
+
+    def _candidate_speed2(self) -> float:
+        """Squared Mahalanobis distance of the candidate's horizontal velocity from standing still (2 dof)."""
+        cand = self._candidate
+        v = cand.x[3:5]
+        return float(v @ np.linalg.solve(cand.P[3:5, 3:5], v))
+
     def _fuse_if_physical(self, position: np.ndarray, std: float, frame_time: float) -> str:
-        """Fuse into the target filter unless the result implies an acceleration the target cannot make.
+        """Fuse into the target filter unless the result implies a velocity change the target cannot make.
 
         The velocity after the update is compared with the filter's velocity
         at each accepted measurement between a quarter of ``accel_window_s``
-        and ``accel_window_s`` earlier; a change beyond ``max_accel * age``
-        plus the filter's velocity noise (``accel_slack_mps``) and twice the
-        reference's velocity standard deviation is rejected and the filter
-        left as it was.
+        and ``accel_window_s`` earlier. The change may be at most what the
+        prior allows over that span from the speed the filter had then
+        (:meth:`TargetClass.max_velocity_change`: braking or speeding up, plus
+        a turn bounded by the prior's turn radius and sideways acceleration,
+        so a car at speed may pull v^2/r through a corner and a crawling one
+        may not), plus the filter's velocity noise (``accel_slack_mps``) and
+        the reference's velocity standard deviation (a filter still converging
+        after acquisition is not an accelerating target). Beyond it, the
+        update is undone and the measurement rejected.
         """
         lp = self.params.loss
         x, P = self.kf.x.copy(), self.kf.P.copy()
@@ -342,8 +431,8 @@ class FlightStack:
             age = frame_time - t_ref
             if age < 0.25 * lp.accel_window_s:
                 break
-            # a filter still converging (just acquired: velocity unknown) is not a target accelerating
-            room = self.target.max_accel_mps2 * age + lp.accel_slack_mps + sigma_ref
+            speed = float(np.linalg.norm(v_ref)) + sigma_ref
+            room = self.target.max_velocity_change(speed, age) + lp.accel_slack_mps + sigma_ref
             if float(np.linalg.norm(v - v_ref)) > room:
                 self.kf.x, self.kf.P = x, P
                 return "implausible: acceleration"

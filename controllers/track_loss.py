@@ -18,10 +18,14 @@ class LossParams:
     max_range_m: float = 150.0  # a measurement implying a target farther than this is implausible, m
     size_ratio_max: float = 3.0  # box size may differ from the prior's at the implied range by this factor
     recover_confidence: float = 0.6  # while lost, only measurements at least this confident count, 0-1
-    recover_after_s: float = 0.6  # consistent confident measurements for this long (frame time) -> recovered, s
+    recover_after_s: float = 1.0  # evidence of the target for this long (frame time) -> recovered, s
+    recover_after_found_only_s: float = 2.0  # the same for trackers whose confidence is no evidence (found/lost), s
     candidate_gap_s: float = 0.2  # a recovery candidate unseen for longer than this starts over, s
     recover_gate_m: float = 4.0  # while lost: radius around the last estimate at the moment of loss, m,
     # widened by the target's top speed times the time since the loss
+    recover_size_ratio: float = 1.5  # a candidate's box size at its range may differ from the target's by this factor
+    recover_gate_chi2: float = 13.3  # candidate vs predicted motion: squared Mahalanobis distance (x, y, vx, vy; ~99 %)
+    recover_moving_chi2: float = 9.2  # found/lost trackers: the candidate's speed must differ from 0 by this (2 dof, 99 %)
 
 
 @dataclass(frozen=True)
@@ -31,9 +35,9 @@ class TrackEvent:
     time: float  # availability time of the deciding measurement, s
     kind: str  # "lost" or "recovered"
     score: float  # the tracker's raw score of that measurement
-    confidence: float  # its normalised confidence, 0-1
+    confidence: float  # its confidence, 0-1
     frame_time: float  # exposure time of that measurement's frame, s
-    reason: str  # why the last measurement was judged as it was ("weak", "gate", "implausible: ...", "ok")
+    reason: str  # why the last measurement was judged as it was ("weak", "gate", "implausible: ...", "size", "ok", ...)
 
     def as_dict(self) -> dict:
         return {"t": self.time, "kind": self.kind, "score": self.score, "confidence": self.confidence,
@@ -47,10 +51,18 @@ class TrackLossPolicy:
     bad; a run of bad ones spanning ``lost_after_s`` of frame time declares
     a loss. While lost, every measurement is a recovery candidate or not; a
     run of candidates spanning ``recover_after_s`` recovers.
+
+    Parameters
+    ----------
+    params : LossParams
+    recover_after_s : float, optional
+        Overrides ``params.recover_after_s`` (the flight stack asks
+        ``recover_after_found_only_s`` of trackers whose confidence is no evidence), s.
     """
 
-    def __init__(self, params: LossParams = LossParams()) -> None:
+    def __init__(self, params: LossParams = LossParams(), recover_after_s: float | None = None) -> None:
         self.params = params
+        self.recover_after_s = params.recover_after_s if recover_after_s is None else float(recover_after_s)
         self.reset()
 
     def reset(self) -> None:
@@ -86,7 +98,7 @@ class TrackLossPolicy:
         if not self.lost and span >= p.lost_after_s - 1e-9:
             self.lost, self.lost_at, self._run_start = True, frame_time, None
             return TrackEvent(time, "lost", score, confidence, frame_time, reason)
-        if self.lost and span >= p.recover_after_s - 1e-9:
+        if self.lost and span >= self.recover_after_s - 1e-9:
             self.lost, self.lost_at, self._run_start, self._good_streak = False, None, None, 0
             return TrackEvent(time, "recovered", score, confidence, frame_time, reason)
         return None

@@ -10,6 +10,7 @@ from scipy import fft as sfft
 
 from .color_names import CN_TABLE_ENV, auto_cn_table, load_cn_table
 from .errors import AssetWarning
+from .confidence import ramp
 from .features import FeatureExtractor, FeatureLayout
 from .frames import FrameGuard, check_box
 from .params import CPCFParams
@@ -63,7 +64,12 @@ class CPCFTracker:
         Color Names table (see :func:`resolve_cn_table`).
     name : str
         Registry name, reported in results.
+
+    Its score is the PSRM; :meth:`confidence` maps it onto the flight stack's
+    0-1 scale (:mod:`tracker.confidence`).
     """
+
+    confidence_is_evidence = True  # a high PSRM is a sharp, single peak: evidence of the target
 
     def __init__(self, params: CPCFParams = CPCFParams(), cn_table="auto", name: str = "cpcf") -> None:
         self.params = params
@@ -75,6 +81,11 @@ class CPCFTracker:
                                                  color_names=self._cn_table is not None).names
         self.diagnostics = False  # also compute the consistency map (for logging; costs ~0.3 ms)
         self.deterministic = True
+
+    def confidence(self, score: float) -> float:
+        """The PSRM ``score`` on the 0-1 scale: linear from ``confidence_psrm_floor`` to ``confidence_psrm_full``."""
+        p = self.params
+        return ramp(score, p.confidence_psrm_floor, p.confidence_psrm_full)
 
     # ------------------------------------------------------------------ set-up
     def initialize(self, frame: np.ndarray, box) -> TrackResult:

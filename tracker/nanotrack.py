@@ -20,7 +20,8 @@ from pathlib import Path
 import cv2
 
 from .color_names import cache_root, locate_asset
-from .errors import AssetError, TrackerUnavailableError
+from .confidence import ramp
+from .errors import AssetError, TrackerInputError, TrackerUnavailableError
 from .opencv_peers import OpenCVTracker
 
 NANOTRACK_ENV = "UAVTRACK_NANOTRACK"
@@ -181,9 +182,20 @@ class NanoTracker(OpenCVTracker):
     ----------
     weights : path-like, optional
         Folder with the two ONNX files (see :func:`resolve_weights`).
+    confidence_floor, confidence_full : float
+        Scores at confidence 0 and 1 (:meth:`confidence`): NanoTrack scores
+        0.985-0.995 on the target (5th-95th percentile) and a median 0.89 with
+        the target gone, so only its top decile means anything.
     """
 
-    def __init__(self, weights: str | os.PathLike | None = None) -> None:
+    confidence_is_evidence = True  # a real classification score, unlike the found flag of the other OpenCV trackers
+
+    def __init__(self, weights: str | os.PathLike | None = None, confidence_floor: float = 0.90,
+                 confidence_full: float = 0.99) -> None:
+        if not 0 <= confidence_floor < confidence_full <= 1:
+            raise TrackerInputError(f"NanoTracker: confidence_floor {confidence_floor!r} must be below "
+                                    f"confidence_full {confidence_full!r}, both in [0, 1]")
+        self.confidence_floor, self.confidence_full = float(confidence_floor), float(confidence_full)
         if not nanotrack_available():
             raise TrackerUnavailableError(
                 f"tracker 'nanotrack' needs cv2.TrackerNano (opencv-python-headless >= 4.7); "
@@ -212,3 +224,7 @@ class NanoTracker(OpenCVTracker):
 
     def _score(self, found: bool) -> float:
         return float(self._tracker.getTrackingScore())
+
+    def confidence(self, score: float) -> float:
+        """The Siamese score on the 0-1 scale: linear from ``confidence_floor`` to ``confidence_full``."""
+        return ramp(score, self.confidence_floor, self.confidence_full)

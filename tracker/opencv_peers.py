@@ -69,7 +69,13 @@ class OpenCVTracker:
         Builds the OpenCV tracker object (``init(image, rect)``,
         ``update(image) -> (ok, rect)``); defaults to the cv2 factory of
         ``name``. Injected by tests and by adapters with parameters.
+
+    The score is only OpenCV's found flag (:data:`FOUND_SCORE` or 0), so
+    :meth:`confidence` is 1 or 0 and ``confidence_is_evidence`` is False: MIL
+    says found on every frame, on the target or not (:mod:`tracker.confidence`).
     """
+
+    confidence_is_evidence = False
 
     def __init__(self, name: str, factory: Callable | None = None) -> None:
         if factory is None:
@@ -89,6 +95,10 @@ class OpenCVTracker:
     def _score(self, found: bool) -> float:
         """Confidence of an update: :data:`FOUND_SCORE` or 0 (OpenCV reports no score)."""
         return FOUND_SCORE if found else 0.0
+
+    def confidence(self, score: float) -> float:
+        """Found (1) or lost (0): the score is :data:`FOUND_SCORE` or 0."""
+        return 1.0 if score >= 0.5 * FOUND_SCORE else 0.0
 
     def initialize(self, frame: np.ndarray, box) -> TrackResult:
         frame = self._guard.start(frame)

@@ -47,6 +47,9 @@ class CPCFParams:
     scale_model_max_area: float = 512.0  # scale sample area cap, px^2
     scale_lambda: float = 1e-4  # scale filter regulariser
     round_output_box: bool = True  # round the box half away from zero, as the reference does
+    # what the PSRM means to the flight stack (tracker.confidence): not part of the reference tracker
+    confidence_psrm_floor: float = 2.0  # PSRM at confidence 0 (no evidence of the target), PSRM units
+    confidence_psrm_full: float = 10.0  # PSRM at confidence 1 (CPCF by day 8-25 on the car, at night 4-6), PSRM units
 
     def __post_init__(self) -> None:
         checks = {
@@ -62,6 +65,7 @@ class CPCFParams:
             "scale_step": self.scale_step > 1,
             "psrm_clamp": self.psrm_clamp > 0,
             "features": self.use_gray or self.use_fhog or self.use_color_names,
+            "confidence_psrm_floor/full": 0 <= self.confidence_psrm_floor < self.confidence_psrm_full,
         }
         bad = [name for name, ok in checks.items() if not ok]
         if bad:

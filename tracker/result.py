@@ -35,6 +35,11 @@ class TrackResult:
         CPCF's dynamic label factor used for this frame's training.
     scale : float
         Current scale factor relative to the initial box (1.0 if unknown).
+    confidence : float
+        ``score`` on the flight stack's 0-1 scale, as
+        :func:`tracker.confidence.confidence_of` gives it. The loop's tracker
+        seam fills it in where the tracker lives; a tracker need not set it
+        (NaN until then, and whatever a tracker puts here is replaced).
     """
 
     box: tuple[float, float, float, float]
@@ -44,3 +49,4 @@ class TrackResult:
     consistency_map: np.ndarray | None = None
     h_k: float | None = None
     scale: float = 1.0
+    confidence: float = float("nan")

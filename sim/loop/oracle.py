@@ -23,9 +23,15 @@ class OracleTracker:
     name = "oracle"
     features = ["ground-truth"]
     deterministic = True
+    confidence_is_evidence = True  # its found flag is the truth itself
 
     def __init__(self) -> None:
         self.truth_box: np.ndarray | None = None
+
+    @staticmethod
+    def confidence(score: float) -> float:
+        """1 while the target projects into the image (score :data:`ORACLE_SCORE`), 0 otherwise."""
+        return 1.0 if score >= 0.5 * ORACLE_SCORE else 0.0
 
     def initialize(self, frame, box) -> TrackResult:
         return TrackResult(box=tuple(float(v) for v in box), score=ORACLE_SCORE)

@@ -14,7 +14,6 @@ import cv2
 import numpy as np
 
 from controllers.chase import standoff_error
-from controllers.confidence import normalised_confidence, tracker_family
 from controllers.flight_stack import FlightStack, Measurement, Platform, VehicleState
 from controllers.safety import Airspace
 from scenes.config import SceneConfig
@@ -146,8 +145,8 @@ class ClosedLoop:
         else:
             self.tracking = InlineTracker(create_tracker(options.tracker, cn_table=options.cn_table))
         self.tracker = self.tracking  # name, deterministic, features and diagnostics, wherever it runs
-        self.stack = FlightStack(cfg.flight, platform_of(w, self.K), airspace_of(w), cfg.target.kind, options.tracker)
-        self._family = tracker_family(options.tracker)
+        self.stack = FlightStack(cfg.flight, platform_of(w, self.K), airspace_of(w), cfg.target.kind,
+                                 confidence_is_evidence=self.tracking.confidence_is_evidence)
         self.jitter = JitterMeter(w.dt) if w.vibration.active else None
         self.stop_requested = False  # set from a signal handler: the run ends cleanly at the next frame boundary
         self.record: RunRecord | None = None
@@ -234,7 +233,8 @@ class ClosedLoop:
         step = ex.k * self._cpf + steps
         self._queue.push(step, Measurement(frame_time=ex.t, available_time=step * dt_ctrl,
                                            box=np.asarray(ex.result.box, float), score=float(ex.result.score),
-                                           cam_pos=ex.state.cam_pos, cam_rot=ex.state.cam_rot))
+                                           confidence=float(ex.result.confidence), cam_pos=ex.state.cam_pos,
+                                           cam_rot=ex.state.cam_rot))
 
     def _fly(self, ex: _Exposure) -> None:
         """The control steps and physics of frame ``ex.k``'s interval."""
@@ -272,8 +272,7 @@ class ClosedLoop:
             in_frame=bool(tr.in_frame), target_pos=np.asarray(tr.position, float),
             target_vel=np.asarray(tr.velocity, float), target_yaw=float(tr.yaw), tracked=res is not None,
             track_box=np.asarray(res.box, float) if res is not None else nan4, score=score,
-            confidence=normalised_confidence(self._family, score, self.cfg.flight.confidence) if res is not None
-            else math.nan,
+            confidence=float(res.confidence) if res is not None else math.nan,
             h_k=float(res.h_k) if res is not None and res.h_k is not None else math.nan,
             uav_pos=st.position, uav_vel=st.velocity, uav_rot=st.rotation, cam_pos=st.cam_pos,
             cam_rot=st.cam_rot @ _MUJOCO_TO_RDF,

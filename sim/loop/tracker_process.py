@@ -11,6 +11,11 @@ only chooses which object it builds:
   next frame. Results come back pickled through a pipe: the same floats, bit
   for bit, as the in-process tracker gives on the same frames.
 
+Both seams also turn each result's score into the flight stack's 0-1
+confidence where the tracker object lives (:func:`with_confidence`), so the
+result reaches the loop with ``TrackResult.confidence`` filled in, and both
+expose the tracker's ``confidence_is_evidence`` (:mod:`tracker.confidence`).
+
 Errors keep their type across the boundary: a ``TrackerInputError`` raised in
 the child is raised by ``collect`` as a ``TrackerInputError`` with the same
 message (the child's traceback chained as the cause). Tracker errors of both
@@ -30,6 +35,7 @@ tracker and never asks which one it has.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import multiprocessing as mp
 import os
@@ -49,6 +55,7 @@ from multiprocessing.connection import wait as wait_for_any
 
 import numpy as np
 
+from tracker.confidence import confidence_is_evidence, confidence_of
 from tracker.errors import TrackerInputError
 from tracker.frames import FrameGuard
 from tracker.result import TrackResult
@@ -106,6 +113,11 @@ class TrackerProcessConfig:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
 
 
+def with_confidence(tracker, result: TrackResult) -> TrackResult:
+    """``result`` with ``confidence`` set from its score by ``tracker``'s own mapping (:func:`confidence_of`)."""
+    return dataclasses.replace(result, confidence=confidence_of(tracker, result.score))
+
+
 # ---------------------------------------------------------------------------------------------- in-process
 
 
@@ -148,6 +160,10 @@ class InlineTracker:
         return list(getattr(self.tracker, "features", []))
 
     @property
+    def confidence_is_evidence(self) -> bool:
+        return confidence_is_evidence(self.tracker)
+
+    @property
     def diagnostics(self) -> bool:
         return bool(getattr(self.tracker, "diagnostics", False))
 
@@ -181,6 +197,7 @@ class InlineTracker:
         t0 = time.perf_counter()
         try:
             result = self.tracker.initialize(frame, init_box) if init_box is not None else self.tracker.update(frame)
+            result = with_confidence(self.tracker, result)
         except Exception as exc:  # noqa: BLE001 - raised at the matching collect, like the child's
             self._done.append((k, None, time.perf_counter() - t0, exc))
             return
@@ -374,6 +391,7 @@ def _child_main(conn, spec: _ChildSpec) -> None:
         "pid": os.getpid(), "name": getattr(tracker, "name", spec.name),
         "deterministic": getattr(tracker, "deterministic", True),
         "features": list(getattr(tracker, "features", [])),
+        "confidence_is_evidence": confidence_is_evidence(tracker),
         "entry_monotonic": t_entry, "import_s": t_imported - t_entry, "construct_s": t_built - t_imported,
         "warm_up_s": t_warm - t_built, "ready_monotonic": time.monotonic()}, _caught(records)))
     del records
@@ -399,6 +417,7 @@ def _child_main(conn, spec: _ChildSpec) -> None:
             t0 = time.perf_counter()
             try:
                 result = tracker.initialize(frame, init_box) if init_box is not None else tracker.update(frame)
+                result = with_confidence(tracker, result)
                 reply = ("result", k, result, time.perf_counter() - t0, list(getattr(tracker, "features", [])))
             except Exception as exc:  # noqa: BLE001 - re-raised by the parent's collect
                 reply = ("error", k, _pack_exception(exc), time.perf_counter() - t0, None)
@@ -552,6 +571,11 @@ class TrackerProcess:
     def features(self) -> list[str]:
         """The tracker's feature names as of the last collected frame (from the handshake before any)."""
         return list(self._features)
+
+    @property
+    def confidence_is_evidence(self) -> bool:
+        """The child's tracker's ``confidence_is_evidence`` (:mod:`tracker.confidence`)."""
+        return self.wait_ready()["confidence_is_evidence"]
 
     @property
     def diagnostics(self) -> bool:

@@ -101,13 +101,13 @@ def box_of(pf: Platform, cam_pos: np.ndarray, cam_rot: np.ndarray, point: np.nda
     return np.array([u - side / 2 + 1, v - side / 2 + 1, side, side])
 
 
-def measure(pf: Platform, plant: Plant, point: np.ndarray, size_m: float, score: float, latency_s: float = 0.0,
+def measure(pf: Platform, plant: Plant, point: np.ndarray, size_m: float, confidence: float, latency_s: float = 0.0,
             box: np.ndarray | None = None) -> Measurement:
-    """A measurement of ``point`` from the plant's camera now, available ``latency_s`` later."""
+    """A measurement of ``point`` from the plant's camera now with ``confidence`` (0-1), available ``latency_s`` later."""
     st = plant.state()
     b = box_of(pf, st.cam_pos, st.cam_rot, point, size_m) if box is None else box
-    return Measurement(frame_time=plant.t, available_time=plant.t + latency_s, box=b, score=score,
-                       cam_pos=st.cam_pos, cam_rot=st.cam_rot)
+    return Measurement(frame_time=plant.t, available_time=plant.t + latency_s, box=b, score=confidence,
+                       confidence=confidence, cam_pos=st.cam_pos, cam_rot=st.cam_rot)
 
 
 def pixel_offset(pf: Platform, plant: Plant, point: np.ndarray) -> float:

@@ -4,7 +4,6 @@ import numpy as np
 
 from controllers.chase import (ChaseController, ChaseParams, ConstantVelocityKF, ground_intersection, range_from_size,
                                standoff_error)
-from controllers.confidence import ConfidenceParams, normalised_confidence, tracker_family
 from controllers.gimbal import GimbalController, pixel_to_ray, ray_angle_errors
 from controllers.track_loss import LossParams, TrackLossPolicy
 
@@ -85,16 +84,6 @@ def test_kalman_gate_separates_a_consistent_from_a_jumping_measurement():
     kf.predict(1 / 30)
     assert kf.mahalanobis2(np.array([2.0 * 60 / 30, 0.0, 0.0])) < 3.0
     assert kf.mahalanobis2(np.array([2.0 * 60 / 30, 5.0, 0.0])) > 50.0
-
-
-def test_confidence_scale_per_tracker_family():
-    p = ConfidenceParams(psrm_floor=3.0, psrm_full=11.0, siamese_floor=0.2, siamese_full=0.8)
-    assert normalised_confidence("psrm", 7.0, p) == 0.5 and normalised_confidence("psrm", 30.0, p) == 1.0
-    assert normalised_confidence("psrm", 1.0, p) == 0.0 and normalised_confidence("psrm", math.nan, p) == 0.0
-    assert math.isclose(normalised_confidence("siamese", 0.5, p), 0.5)
-    assert normalised_confidence("found_flag", 50.0, p) == 1.0 and normalised_confidence("found_flag", 0.0, p) == 0.0
-    assert [tracker_family(n) for n in ("cpcf", "srdcf", "cpcf_paper", "mil", "csrt", "kcf", "nanotrack", "oracle")] == [
-        "psrm", "psrm", "psrm", "found_flag", "found_flag", "found_flag", "siamese", "oracle"]
 
 
 def _judge(policy, t, good):

@@ -25,11 +25,11 @@ def _params(**sections) -> FlightStackParams:
 
 
 def _fly(stack: FlightStack, plant: Plant, seconds: float, target=None, latency_frames: int = 0, box_fn=None,
-         score_fn=None, size_m: float = 4.4):
+         conf_fn=None, size_m: float = 4.4):
     """Run the loop: a measurement per frame of ``target(t)`` (3,) delivered ``latency_frames`` later.
 
-    ``box_fn(t, measurement)`` may replace the box (a tracker gone wrong); ``score_fn(t)`` gives the raw score.
-    Returns the events and per-frame (t, position, target, mode, lost).
+    ``box_fn(t, measurement)`` may replace the box (a tracker gone wrong); ``conf_fn(t)`` gives the confidence
+    (default 1). Returns the events and per-frame (t, position, target, mode, lost).
     """
     pf = stack.platform
     cpf = CTRL_HZ // FRAME_HZ
@@ -42,8 +42,8 @@ def _fly(stack: FlightStack, plant: Plant, seconds: float, target=None, latency_
         t = step / CTRL_HZ
         if target is not None and step % cpf == 0:
             p = np.asarray(target(t), float)
-            score = 50.0 if score_fn is None else score_fn(t)
-            m = measure(pf, plant, p, size_m, score, latency_s=latency_frames / FRAME_HZ)
+            conf = 1.0 if conf_fn is None else conf_fn(t)
+            m = measure(pf, plant, p, size_m, conf, latency_s=latency_frames / FRAME_HZ)
             if box_fn is not None:
                 m = dataclasses.replace(m, box=box_fn(t, m))
             queue.append((step + latency_frames * cpf, m))
@@ -58,9 +58,10 @@ def _fly(stack: FlightStack, plant: Plant, seconds: float, target=None, latency_
     return events, log
 
 
-def _stack(params: FlightStackParams | None = None, airspace: Airspace | None = None, tracker: str = "oracle"):
+def _stack(params: FlightStackParams | None = None, airspace: Airspace | None = None, evidence: bool = True):
     pf = platform()
-    return FlightStack(params or FlightStackParams(), pf, airspace or Airspace.open_field(200.0), "car", tracker), pf
+    return FlightStack(params or FlightStackParams(), pf, airspace or Airspace.open_field(200.0), "car",
+                       confidence_is_evidence=evidence), pf
 
 
 def test_hover_holds_the_start_position_without_measurements():
@@ -126,16 +127,14 @@ def test_loss_is_declared_on_a_wandering_box_then_search_then_recovery():
     assert stack.mode == "chase" and np.linalg.norm(stack.kf.velocity - [2.0, 0, 0]) < 1.0
 
 
-def test_weak_confidence_is_a_loss_for_psrm_trackers_but_the_score_scale_is_per_family():
-    stack, pf = _stack(tracker="cpcf")
+def test_weak_confidence_is_a_loss_and_the_confidence_is_clipped_with_nan_as_zero():
+    stack, pf = _stack()
     plant = Plant(pf, position=(-14.0, 0.0, 12.0))
     target = lambda t: np.array([0.0, 0.0, CAR])  # noqa: E731
-    events, _ = _fly(stack, plant, 2.0, target=target, score_fn=lambda t: 20.0)
+    events, _ = _fly(stack, plant, 2.0, target=target, conf_fn=lambda t: 7.5)  # out of range: clipped to 1
     assert not events and stack.confidence == 1.0
-    events, _ = _fly(stack, plant, 1.0, target=target, score_fn=lambda t: 2.0)  # PSRM 2: no evidence
-    assert [e.kind for e in events] == ["lost"] and events[0].reason == "weak"
-    with pytest.raises(ValueError, match="no confidence mapping"):
-        _stack(tracker="bogus")
+    events, _ = _fly(stack, plant, 1.0, target=target, conf_fn=lambda t: math.nan)  # no confidence: 0, weak
+    assert [e.kind for e in events] == ["lost"] and events[0].reason == "weak" and stack.confidence == 0.0
 
 
 def test_latency_decisions_at_availability_and_extrapolated_estimate():
@@ -171,11 +170,17 @@ def test_envelope_min_height_over_ground_and_buildings_and_the_geofence():
             over_building.append(plant.pos[2])
     assert plant.min_z > 5.0 - 0.3
     assert over_building and min(over_building) > 20.0 + 5.0 - 0.8
-    # a target estimate beyond the town is implausible; the set-point never leaves the fence
-    outside = np.array([58.0, 0.0, CAR])
-    m = measure(pf, plant, outside, 4.4, 50.0)
-    assert stack.hypothesis(dataclasses.replace(m, box=m.box))[2] in ("ok", "implausible: outside the world")
-    stack.observe(measure(pf, plant, np.array([80.0, 0.0, CAR]), 4.4, 50.0))
+    # target estimates stop target_margin_m (2 m) inside the town's 60 m edge: a box on the ground 3 m inside that
+    # limit is plausible, the same frame with its box on the ground 4 m beyond it is not
+    limit = 60.0 - stack.params.safety.target_margin_m
+    inside = measure(pf, plant, np.array([limit - 3.0, 0.0, CAR]), 4.4, 1.0)
+    beyond = measure(pf, plant, np.array([limit + 4.0, 0.0, CAR]), 4.4, 1.0)
+    moved = dataclasses.replace(inside, box=beyond.box)
+    assert not np.allclose(moved.box, inside.box)
+    assert stack.hypothesis(inside)[2] == "ok"
+    assert stack.hypothesis(moved)[2] == "implausible: outside the world"
+    # the set-point never leaves the fence
+    stack.observe(measure(pf, plant, np.array([80.0, 0.0, CAR]), 4.4, 1.0))
     assert stack.verdict.startswith("implausible")
     for _ in range(40):
         _fly(stack, plant, 0.25, target=lambda t: np.array([54.0, 0.0, CAR]))

@@ -51,11 +51,11 @@ class ConstantVelocityKF:
     def initialised(self) -> bool:
         return self.x is not None
 
-    def transition(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """State transition F (6, 6) and process noise Q (6, 6) over ``dt`` s."""
+    def transition(self, dt: float, accel_noise: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """State transition F (6, 6) and process noise Q (6, 6) over ``dt`` s (``accel_noise`` overrides the filter's)."""
         F = np.eye(6)
         F[0:3, 3:6] = dt * np.eye(3)
-        q = self.q
+        q = self.q if accel_noise is None else accel_noise
         Q = np.zeros((6, 6))
         Q[0:3, 0:3] = q * dt**3 / 3 * np.eye(3)
         Q[0:3, 3:6] = Q[3:6, 0:3] = q * dt**2 / 2 * np.eye(3)
@@ -69,9 +69,12 @@ class ConstantVelocityKF:
         self.x = F @ self.x
         self.P = F @ self.P @ F.T + Q
 
-    def predicted(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """State (6,) and covariance (6, 6) ``dt`` s ahead, without changing the filter."""
-        F, Q = self.transition(max(dt, 0.0))
+    def predicted(self, dt: float, accel_noise: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """State (6,) and covariance (6, 6) ``dt`` s ahead, without changing the filter.
+
+        ``accel_noise`` replaces the filter's process noise density for this prediction, (m/s^2)^2 s.
+        """
+        F, Q = self.transition(max(dt, 0.0), accel_noise)
         return F @ self.x, F @ self.P @ F.T + Q
 
     def innovation(self, z: np.ndarray, meas_std_m: float | None = None) -> tuple[np.ndarray, np.ndarray]:

@@ -33,6 +33,9 @@ class EstimatorParams:
     accel_noise: float = 4.0  # acceleration process noise spectral density, (m/s^2)^2 s
     meas_std_m: float = 0.4  # position measurement noise at zero range, m
     meas_std_per_m: float = 0.02  # growth of the measurement noise with range, m per m
+    # while unseen the target is assumed to move steadily (besides the turns of the prior): recovery candidates
+    # are filtered, and checked against the prediction since the loss, with this acceleration noise density
+    steady_accel_noise: float = 0.5  # (m/s^2)^2 s (the candidate's velocity settles in about 1 s)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -215,7 +218,7 @@ class FlightStack:
                                       if self.confidence_is_evidence else params.loss.recover_after_found_only_s)
         est = params.estimator
         self.kf = ConstantVelocityKF(accel_noise=est.accel_noise, meas_noise_m=est.meas_std_m)
-        self._candidate = ConstantVelocityKF(accel_noise=est.accel_noise, meas_noise_m=est.meas_std_m,
+        self._candidate = ConstantVelocityKF(accel_noise=est.steady_accel_noise, meas_noise_m=est.meas_std_m,
                                              init_vel_std=params.prior.of(target_kind).max_speed_mps)
         self.events: list[TrackEvent] = []
         self.reset_state()
@@ -382,19 +385,21 @@ class FlightStack:
         """Squared Mahalanobis distance of the candidate's horizontal position and velocity from the prediction.
 
         The prediction is the target filter run forward from its last fix to
-        ``t`` (4 dof: x, y, vx, vy). Its covariance also holds the turns the
-        prior allows at the predicted speed over that time, as a 3-sigma bound
-        on the velocity (and half of it times the time on the position): the
-        constant-velocity model alone would refuse a car found again after a
-        corner.
+        ``t`` (4 dof: x, y, vx, vy) with steady motion
+        (``estimator.steady_accel_noise``). Its covariance also holds the turn
+        the prior allows at the predicted speed over that time, as a 3-sigma
+        bound on the velocity (and half of it times the time on the position):
+        steady motion alone would refuse a car found again after a corner.
         """
         span = max(t - self._kf_time, 0.0)
-        xp, Pp = self.kf.predicted(span)
+        xp, Pp = self.kf.predicted(span, accel_noise=self.params.estimator.steady_accel_noise)
         cand = self._candidate
         idx = _HORIZONTAL
         y = (cand.x - xp)[idx]
         S = (cand.P + Pp)[np.ix_(idx, idx)]
-        sigma_turn = self.target.turn_velocity_change(float(np.hypot(xp[3], xp[4])), span) / 3.0
+        speed = float(np.hypot(xp[3], xp[4]))
+        turn = min(self.target.max_turn_rate(speed) * span, math.pi)
+        sigma_turn = 2.0 * speed * math.sin(turn / 2) / 3.0
         S[0:2, 0:2] += (sigma_turn * span / 2) ** 2 * np.eye(2)
         S[2:4, 2:4] += sigma_turn**2 * np.eye(2)
         return float(y @ np.linalg.solve(S, y))
@@ -431,8 +436,7 @@ class FlightStack:
             age = frame_time - t_ref
             if age < 0.25 * lp.accel_window_s:
                 break
-            speed = float(np.linalg.norm(v_ref)) + sigma_ref
-            room = self.target.max_velocity_change(speed, age) + lp.accel_slack_mps + sigma_ref
+            room = self.target.max_velocity_change(float(np.linalg.norm(v_ref)), age) + lp.accel_slack_mps + sigma_ref
             if float(np.linalg.norm(v - v_ref)) > room:
                 self.kf.x, self.kf.P = x, P
                 return "implausible: acceleration"

@@ -35,16 +35,16 @@ class TargetClass:
     def turn_velocity_change(self, speed_mps: float, span_s: float) -> float:
         """Largest change of the velocity vector from turning alone over ``span_s`` s at start speed ``speed_mps``, m/s.
 
-        The heading turns by at most the fastest turn rate at any speed
-        reachable in the span (the speed changes by ``max_accel_mps2`` at
-        most) times ``span_s``, and ``|u1 - u0| = 2 sin(dpsi / 2)``.
+        The heading turns at most at the fastest turn rate of the speeds the
+        target can slow down to within the span (a turn at a higher speed
+        first needs the speed-up that :meth:`max_velocity_change` counts
+        along the path), and ``|u1 - u0| = 2 sin(dpsi / 2)``.
         """
         s0 = max(speed_mps, 0.0)
         lo = max(s0 - self.max_accel_mps2 * span_s, 0.0)
-        hi = max(min(s0 + self.max_accel_mps2 * span_s, self.max_speed_mps), lo)
         # the turn rate peaks where both turn limits meet, at sqrt(a_lat r_min)
         knee = math.sqrt(self.max_lateral_accel_mps2 * self.min_turn_radius_m)
-        turn = min(self.max_turn_rate(min(max(knee, lo), hi)) * span_s, math.pi)
+        turn = min(self.max_turn_rate(min(max(knee, lo), s0)) * span_s, math.pi)
         return 2.0 * s0 * math.sin(turn / 2)
 
     def max_velocity_change(self, speed_mps: float, span_s: float) -> float:

@@ -163,6 +163,7 @@ _RANGES: tuple[tuple[str, Any, str], ...] = (
     ("flight.estimator.accel_noise", lambda v: v > 0, "must be positive"),
     ("flight.estimator.meas_std_m", lambda v: v > 0, "must be positive"),
     ("flight.estimator.meas_std_per_m", lambda v: v >= 0, "must be >= 0"),
+    ("flight.estimator.steady_accel_noise", lambda v: v > 0, "must be positive"),
     ("flight.loss.min_confidence", lambda v: 0 <= v <= 1, "must be in [0, 1]"),
     ("flight.loss.recover_confidence", lambda v: 0 <= v <= 1, "must be in [0, 1]"),
     ("flight.loss.lost_after_s", lambda v: v > 0, "must be positive"),

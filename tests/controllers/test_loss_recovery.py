@@ -1,0 +1,156 @@
+"""Loss and recovery judged on the numpy plant's camera held still: what counts as evidence of the target.
+
+The plant stands still here (a camera on a mast): the judgement of measurements
+(``FlightStack.observe``) does not depend on where the vehicle flies, and
+without the rigid-body integration each case costs a few milliseconds.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from controllers.flight_stack import FlightStack, FlightStackParams
+from controllers.safety import Airspace
+
+from .plant import Plant, measure, platform
+
+FRAME_HZ = 30
+CAR = 0.75  # the prior's car centre height, m
+SIZE = 4.4  # the prior's car size, m
+
+
+def _stack(evidence: bool = True, params: FlightStackParams | None = None) -> tuple[FlightStack, Plant]:
+    pf = platform()
+    stack = FlightStack(params or FlightStackParams(), pf, Airspace.open_field(200.0), "car",
+                        confidence_is_evidence=evidence)
+    return stack, Plant(pf, position=(-10.0, 0.0, 20.0), tilt_deg=45.0)
+
+
+def _feed(stack: FlightStack, plant: Plant, t0: float, seconds: float, point, size_m: float = SIZE,
+          confidence: float = 1.0, noise_px: float = 0.0, rng: np.random.Generator | None = None):
+    """One measurement per frame of ``point(t)`` (3,) from the still camera; returns (events, verdicts)."""
+    events, verdicts = [], []
+    for k in range(int(round(seconds * FRAME_HZ))):
+        plant.t = t0 + k / FRAME_HZ
+        m = measure(stack.platform, plant, np.asarray(point(plant.t), float), size_m, confidence)
+        if noise_px:
+            m = dataclasses.replace(m, box=m.box + np.r_[rng.normal(0.0, noise_px, 2), 0.0, 0.0])
+        ev = stack.observe(m)
+        verdicts.append(stack.verdict)
+        if ev is not None:
+            events.append(ev)
+    return events, verdicts
+
+
+def car(t: float) -> np.ndarray:
+    """The car drives along +x at 3 m/s."""
+    return np.array([3.0 * t, 0.0, CAR])
+
+
+def _lose(stack: FlightStack, plant: Plant) -> float:
+    """Track the car for 3 s, then the box jumps 25 m aside: lost 0.5 s later. Returns the loss's frame time."""
+    events, verdicts = _feed(stack, plant, 0.0, 3.0, car)
+    assert not events and verdicts[-1] == "ok"
+    events, _ = _feed(stack, plant, 3.0, 1.0, lambda t: np.array([9.0, 25.0, CAR]))
+    assert [e.kind for e in events] == ["lost"]
+    return events[0].frame_time
+
+
+@pytest.mark.parametrize("evidence", [True, False])
+def test_a_box_of_the_wrong_size_is_refused_and_the_right_one_recovers_after_the_required_time(evidence):
+    stack, plant = _stack(evidence)
+    _lose(stack, plant)
+    # on the car where it drove, but 2.5 times its size at that range: not the car
+    events, verdicts = _feed(stack, plant, 4.0, 2.5, car, size_m=2.5 * SIZE)
+    assert not events and set(verdicts) == {"size"}
+    events, _ = _feed(stack, plant, 6.5, 3.0, car)
+    assert [e.kind for e in events] == ["recovered"]
+    lp = stack.params.loss
+    assert lp.recover_after_found_only_s > lp.recover_after_s >= 1.0  # found-only trackers must show more
+    needed = lp.recover_after_s if evidence else lp.recover_after_found_only_s
+    # the run starts once the candidate is evidence: at once for a real score; for a found flag, once its
+    # velocity tells it from the static background (about half a second at 3 m/s)
+    after = events[0].frame_time - 6.5
+    assert needed - 1 / FRAME_HZ <= after <= needed + (2.5 / FRAME_HZ if evidence else 1.0)
+    assert stack.mode == "chase" and np.linalg.norm(stack.kf.velocity - [3.0, 0.0, 0.0]) < 0.8
+
+
+def test_a_confident_box_moving_against_the_predicted_motion_is_no_recovery():
+    stack, plant = _stack()
+    _lose(stack, plant)
+    # from where the car would be, something driving back the other way at 10 m/s, confidently tracked
+    events, verdicts = _feed(stack, plant, 5.0, 2.5, lambda t: np.array([15.0 - 10.0 * (t - 5.0), 0.0, CAR]))
+    assert not events and "motion" in verdicts
+    assert verdicts[-FRAME_HZ:] == ["motion"] * FRAME_HZ  # and it stays refused
+
+
+def test_a_found_only_tracker_stuck_on_the_static_background_does_not_recover():
+    stack, plant = _stack(evidence=False)
+    _lose(stack, plant)
+    # a found/lost tracker's box parked on the ground where the car was 1.5 s after the loss: it says found
+    events, verdicts = _feed(stack, plant, 5.0, 4.0, lambda t: np.array([15.0, 0.0, CAR]))
+    assert not events and verdicts[-2 * FRAME_HZ:] == ["static"] * (2 * FRAME_HZ)
+
+
+def test_a_weak_confidence_never_starts_a_recovery():
+    stack, plant = _stack()
+    _lose(stack, plant)
+    events, verdicts = _feed(stack, plant, 5.0, 2.0, car, confidence=stack.params.loss.recover_confidence - 0.1)
+    assert not events and set(verdicts) == {"weak"}
+
+
+def _fast_motion_route():
+    """Position of the ``fast_motion`` car at time t, from the scene file through the simulator's own route code."""
+    from scenes.loader import load_scene
+    from sim.world.routes import _LANE_KNOT_M, split_polyline
+    from sim.world.trajectory import PathTrajectory, catmull_rom_segments, s_from_time_profile
+
+    cfg = load_scene("fast_motion")
+    tr = cfg.target.trajectory
+    pts = np.array([(w[0], w[1], tr.altitude_m) for w in tr.waypoints], float)
+    knots, _ = split_polyline(pts, tr.closed, _LANE_KNOT_M)
+    curve, _ = catmull_rom_segments(knots, tr.closed)
+    path = PathTrajectory(curve, tr.closed, s_from_time_profile(tr.speed_profile, cfg.duration_s))
+    return lambda t: path.state(t).position + np.array([0.0, 0.0, CAR]), path
+
+
+def _overhead(stack: FlightStack) -> Plant:
+    """The still camera 60 m above the middle of fast_motion's block, looking straight down."""
+    return Plant(stack.platform, position=(0.0, 0.0, 60.0), tilt_deg=90.0)
+
+
+def test_fast_motion_corners_at_14_mps_are_plausible_and_the_same_swerve_from_a_slow_car_is_not():
+    route, path = _fast_motion_route()
+    ts = np.arange(6.0, 11.0, 0.01)
+    v = np.array([path.state(t).velocity for t in ts])
+    assert np.linalg.norm(v[25:] - v[:-25], axis=1).max() > 13.0  # the route: 13.5 m/s of velocity change in 0.25 s
+    stack, _ = _stack()
+    plant = _overhead(stack)
+    rng = np.random.default_rng(3)
+    events, verdicts = _feed(stack, plant, 0.0, 20.0, route, noise_px=0.3, rng=rng)  # 14 m/s corners at 7-10 s
+    assert not events and verdicts[1:] == ["ok"] * (len(verdicts) - 1)
+    # the old single bound (8 m/s^2 whatever the speed) refuses those corners
+    prior = stack.params.prior
+    flat = dataclasses.replace(prior, car=dataclasses.replace(prior.car, min_turn_radius_m=1e3))
+    old, _ = _stack(params=dataclasses.replace(FlightStackParams(), prior=flat))
+    _, verdicts = _feed(old, _overhead(old), 0.0, 20.0, route, noise_px=0.3, rng=np.random.default_rng(3))
+    assert "implausible: acceleration" in verdicts
+    # the same velocity change, the box suddenly sliding sideways at 14 m/s, from a car at 3 m/s: no car at that
+    # speed turns like that, so the jump is refused within half a second
+    stack, plant = _stack()
+    _feed(stack, plant, 0.0, 3.0, car)
+    _, verdicts = _feed(stack, plant, 3.0, 1.0, lambda t: car(t) + [0.0, 14.0 * (t - 3.0), 0.0])
+    assert "implausible: acceleration" in verdicts[:FRAME_HZ // 2]
+
+
+def test_the_velocity_change_bound_grows_with_speed_and_covers_the_route():
+    car_prior = FlightStackParams().prior.car
+    slow, fast = car_prior.max_velocity_change(2.0, 0.25), car_prior.max_velocity_change(14.0, 0.25)
+    # 2 m/s: braking or speeding up 8 m/s^2, plus turning at v / r_min = 2/3 rad/s
+    assert slow == pytest.approx(car_prior.max_accel_mps2 * 0.25 + 2 * 2.0 * np.sin(0.25 * 2.0 / 3.0 / 2), rel=1e-9)
+    assert fast > 13.5 > 3 * slow  # fast_motion's measured 13.5 m/s in 0.25 s at 14 m/s
+    assert car_prior.max_velocity_change(0.0, 1.0) == car_prior.max_accel_mps2  # standing: braking/speeding only
+    assert car_prior.max_velocity_change(14.0, 10.0) == pytest.approx(8.0 * 10 + 2 * 14.0)  # at most a U-turn

@@ -415,15 +415,17 @@ class FlightStack:
 
         The velocity after the update is compared with the filter's velocity
         at each accepted measurement between a quarter of ``accel_window_s``
-        and ``accel_window_s`` earlier. The change may be at most what the
-        prior allows over that span from the speed the filter had then
-        (:meth:`TargetClass.max_velocity_change`: braking or speeding up, plus
-        a turn bounded by the prior's turn radius and sideways acceleration,
-        so a car at speed may pull v^2/r through a corner and a crawling one
-        may not), plus the filter's velocity noise (``accel_slack_mps``) and
-        the reference's velocity standard deviation (a filter still converging
-        after acquisition is not an accelerating target). Beyond it, the
-        update is undone and the measurement rejected.
+        and ``accel_window_s`` earlier. Split along and across that earlier
+        velocity, the change may be at most what the prior allows over the
+        span from the speed the filter had then
+        (:meth:`TargetClass.velocity_change_limits`: braking or speeding up
+        along, a turn within the prior's turn radius and sideways acceleration
+        across; below its own noise the earlier velocity has no direction, and
+        the whole change must stay within the along-path limit), plus the
+        filter's velocity noise (``accel_slack_mps``) and the reference's
+        velocity standard deviation (a filter still converging after
+        acquisition is not an accelerating target). Beyond it, the update is
+        undone and the measurement rejected.
         """
         lp = self.params.loss
         x, P = self.kf.x.copy(), self.kf.P.copy()
@@ -436,8 +438,17 @@ class FlightStack:
             age = frame_time - t_ref
             if age < 0.25 * lp.accel_window_s:
                 break
-            room = self.target.max_velocity_change(float(np.linalg.norm(v_ref)), age) + lp.accel_slack_mps + sigma_ref
-            if float(np.linalg.norm(v - v_ref)) > room:
+            speed = float(np.linalg.norm(v_ref))
+            along_max, across_max = self.target.velocity_change_limits(speed, age)
+            tol = lp.accel_slack_mps + sigma_ref
+            dv = v - v_ref
+            if speed > sigma_ref:
+                along = float(dv @ v_ref) / speed
+                across = float(np.linalg.norm(dv - along * v_ref / speed))
+                physical = abs(along) <= along_max + tol and across <= across_max + tol
+            else:
+                physical = float(np.linalg.norm(dv)) <= along_max + tol
+            if not physical:
                 self.kf.x, self.kf.P = x, P
                 return "implausible: acceleration"
         hist.append((frame_time, self.kf.x[3:6].copy(), math.sqrt(float(np.trace(self.kf.P[3:6, 3:6])) / 3)))

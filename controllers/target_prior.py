@@ -11,11 +11,11 @@ class TargetClass:
     """Prior knowledge about one kind of target.
 
     Its motion limits bound how much its velocity can change over a span of
-    time, from the speed it had at the start (:meth:`max_velocity_change`):
-    along the path by ``max_accel_mps2``, and across it by a turn no tighter
-    than ``min_turn_radius_m`` and no harder than ``max_lateral_accel_mps2``.
-    So a car that pulls v^2/r through a corner at speed is plausible, and the
-    same sideways pull from a car that crawls is not.
+    time from the speed it had at the start (:meth:`velocity_change_limits`):
+    its speed by ``max_accel_mps2``, and its heading by a turn no tighter than
+    ``min_turn_radius_m`` and no harder than ``max_lateral_accel_mps2``. So a
+    car that pulls v^2/r through a corner at speed is plausible, and the same
+    sideways pull from a car that crawls is not.
     """
 
     size_m: float  # largest extent, m (range from box size for airborne targets, box-size plausibility)
@@ -32,29 +32,42 @@ class TargetClass:
         v = max(speed_mps, 1e-6)
         return min(v / self.min_turn_radius_m, self.max_lateral_accel_mps2 / v)
 
-    def turn_velocity_change(self, speed_mps: float, span_s: float) -> float:
-        """Largest change of the velocity vector from turning alone over ``span_s`` s at start speed ``speed_mps``, m/s.
+    def max_heading_change(self, speed_mps: float, span_s: float) -> float:
+        """Largest heading change over ``span_s`` s from speed ``speed_mps``, rad (at most pi).
 
-        The heading turns at most at the fastest turn rate of the speeds the
-        target can slow down to within the span (a turn at a higher speed
-        first needs the speed-up that :meth:`max_velocity_change` counts
-        along the path), and ``|u1 - u0| = 2 sin(dpsi / 2)``.
+        The turn rate is the fastest of the speeds the target can slow down to
+        within the span (it peaks where both turn limits meet, at
+        sqrt(a_lat r_min)); a turn at a higher speed first needs a speed-up,
+        which the along-path limit counts.
         """
         s0 = max(speed_mps, 0.0)
         lo = max(s0 - self.max_accel_mps2 * span_s, 0.0)
-        # the turn rate peaks where both turn limits meet, at sqrt(a_lat r_min)
         knee = math.sqrt(self.max_lateral_accel_mps2 * self.min_turn_radius_m)
-        turn = min(self.max_turn_rate(min(max(knee, lo), s0)) * span_s, math.pi)
-        return 2.0 * s0 * math.sin(turn / 2)
+        return min(self.max_turn_rate(min(max(knee, lo), s0)) * span_s, math.pi)
 
-    def max_velocity_change(self, speed_mps: float, span_s: float) -> float:
-        """Largest change of the velocity vector over ``span_s`` s from speed ``speed_mps``, m/s.
+    def velocity_change_limits(self, speed_mps: float, span_s: float) -> tuple[float, float]:
+        """How far the velocity can move over ``span_s`` s from speed ``speed_mps``: (along, across) its heading, m/s.
 
-        With s the speed and u the heading, ``v1 - v0 = (s1 - s0) u1 + s0 (u1 - u0)``:
-        the speed changes by at most ``max_accel_mps2 * span_s``, and the turn
-        adds :meth:`turn_velocity_change`.
+        With s the speed and psi the heading change (at most
+        :meth:`max_heading_change`), the new velocity relative to the old one
+        is ``s1 cos(psi) - s0`` along the old heading and ``s1 sin(psi)``
+        across it, with ``|s1 - s0| <= max_accel_mps2 * span_s`` and s1 at most
+        ``max_speed_mps``. So braking
+        is bounded by the longitudinal limit alone, and a sideways swerve by
+        the turn the speed allows: a car at speed may pull v^2/r through a
+        corner, a crawling one may not.
         """
-        return self.max_accel_mps2 * span_s + self.turn_velocity_change(speed_mps, span_s)
+        s0 = max(speed_mps, 0.0)
+        dv = self.max_accel_mps2 * span_s
+        psi = self.max_heading_change(s0, span_s)
+        s_lo, s_hi = max(s0 - dv, 0.0), max(min(s0 + dv, self.max_speed_mps), s0)
+        # ahead: speeding up straight on; behind: braking while turning (turning back past 90 deg, at full speed)
+        behind = s0 - (s_lo if psi <= math.pi / 2 else s_hi) * math.cos(psi)
+        return max(s_hi - s0, behind), s_hi * math.sin(min(psi, math.pi / 2))
+
+    def turn_velocity_change(self, speed_mps: float, span_s: float) -> float:
+        """Largest change of the velocity vector from turning alone over ``span_s`` s at ``speed_mps``, m/s."""
+        return 2.0 * max(speed_mps, 0.0) * math.sin(self.max_heading_change(speed_mps, span_s) / 2)
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -146,11 +146,15 @@ def test_fast_motion_corners_at_14_mps_are_plausible_and_the_same_swerve_from_a_
     assert "implausible: acceleration" in verdicts[:FRAME_HZ // 2]
 
 
-def test_the_velocity_change_bound_grows_with_speed_and_covers_the_route():
+def test_the_velocity_change_limits_grow_with_speed_and_cover_the_route():
     car_prior = FlightStackParams().prior.car
-    slow, fast = car_prior.max_velocity_change(2.0, 0.25), car_prior.max_velocity_change(14.0, 0.25)
-    # 2 m/s: braking or speeding up 8 m/s^2, plus turning at v / r_min = 2/3 rad/s
-    assert slow == pytest.approx(car_prior.max_accel_mps2 * 0.25 + 2 * 2.0 * np.sin(0.25 * 2.0 / 3.0 / 2), rel=1e-9)
-    assert fast > 13.5 > 3 * slow  # fast_motion's measured 13.5 m/s in 0.25 s at 14 m/s
-    assert car_prior.max_velocity_change(0.0, 1.0) == car_prior.max_accel_mps2  # standing: braking/speeding only
-    assert car_prior.max_velocity_change(14.0, 10.0) == pytest.approx(8.0 * 10 + 2 * 14.0)  # at most a U-turn
+    a = car_prior.max_accel_mps2
+    # 2 m/s over 0.25 s: the heading turns at most v / r_min * 0.25 = 1/6 rad
+    psi = 2.0 / car_prior.min_turn_radius_m * 0.25
+    along, across = car_prior.velocity_change_limits(2.0, 0.25)
+    assert along == pytest.approx(2.0, rel=1e-9)  # speeding up by a * 0.25, or braking to a stop
+    assert across == pytest.approx((2.0 + a * 0.25) * np.sin(psi), rel=1e-9)
+    # 14 m/s: fast_motion's 13.5 m/s swerve in 0.25 s fits, the same from 2 m/s does not
+    assert car_prior.velocity_change_limits(14.0, 0.25)[1] > 13.5 > 10 * across
+    assert car_prior.velocity_change_limits(0.0, 1.0) == (a, pytest.approx(0.0, abs=1e-5))  # standing: only start off
+    assert car_prior.velocity_change_limits(14.0, 10.0) == (pytest.approx(14.0 + 20.0), 20.0)  # a U-turn at most

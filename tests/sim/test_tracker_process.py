@@ -114,6 +114,30 @@ def test_pipelined_child_gives_bit_identical_results_and_forwards_diagnostics():
     assert features == inline_features == ["gray", "fhog"]
     # the target moved: identical results must not be identical by being constant
     assert got[-1].box[0] - got[1].box[0] > 10
+    # the child filled in each result's confidence with the tracker's own PSRM ramp (NaN first-frame score: 0)
+    assert got[0].confidence == 0.0
+    assert [r.confidence for r in got[1:]] == [min(max((r.score - 2.0) / 8.0, 0.0), 1.0) for r in got[1:]]
+
+
+class _ScoreOnly:
+    """A user's tracker with a score in [0, 1] and neither ``confidence`` nor ``confidence_is_evidence``."""
+
+    def initialize(self, frame, box):
+        return TrackResult(box=tuple(float(v) for v in box), score=math.nan)
+
+    def update(self, frame):
+        return TrackResult(box=(1.0, 1.0, 4.0, 4.0), score=1.4)
+
+
+def test_the_seams_attach_the_trackers_confidence_and_say_whether_it_is_evidence():
+    seam = InlineTracker(_ScoreOnly())
+    frame = np.zeros((48, 64, 3), np.uint8)
+    seam.submit(0, frame, init_box=(1, 2, 3, 4))
+    seam.submit(1, frame)
+    assert [seam.collect()[0].confidence for _ in range(2)] == [0.0, 1.0]  # NaN is 0, 1.4 is clipped
+    assert seam.confidence_is_evidence
+    with TrackerProcess("mil", frame.shape, COLD) as proc:
+        assert proc.confidence_is_evidence is False  # a found flag, from the child's handshake
 
 
 @pytest.mark.shared_data

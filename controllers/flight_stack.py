@@ -397,9 +397,7 @@ class FlightStack:
         idx = _HORIZONTAL
         y = (cand.x - xp)[idx]
         S = (cand.P + Pp)[np.ix_(idx, idx)]
-        speed = float(np.hypot(xp[3], xp[4]))
-        turn = min(self.target.max_turn_rate(speed) * span, math.pi)
-        sigma_turn = 2.0 * speed * math.sin(turn / 2) / 3.0
+        sigma_turn = self.target.turn_velocity_change(float(np.hypot(xp[3], xp[4])), span) / 3.0
         S[0:2, 0:2] += (sigma_turn * span / 2) ** 2 * np.eye(2)
         S[2:4, 2:4] += sigma_turn**2 * np.eye(2)
         return float(y @ np.linalg.solve(S, y))
@@ -421,7 +419,9 @@ class FlightStack:
         (:meth:`TargetClass.velocity_change_limits`: braking or speeding up
         along, a turn within the prior's turn radius and sideways acceleration
         across; below its own noise the earlier velocity has no direction, and
-        the whole change must stay within the along-path limit), plus the
+        the whole change must stay within the along-path limit), and the speed
+        may change by ``max_accel_mps2`` times the span at most (a turn does
+        not stop a car), each plus the
         filter's velocity noise (``accel_slack_mps``) and the reference's
         velocity standard deviation (a filter still converging after
         acquisition is not an accelerating target). Beyond it, the update is
@@ -442,11 +442,13 @@ class FlightStack:
             along_max, across_max = self.target.velocity_change_limits(speed, age)
             tol = lp.accel_slack_mps + sigma_ref
             dv = v - v_ref
-            if speed > sigma_ref:
+            # the speed itself changes by at most the along-path limit, whatever the turn
+            physical = abs(float(np.linalg.norm(v)) - speed) <= self.target.max_accel_mps2 * age + tol
+            if physical and speed > sigma_ref:
                 along = float(dv @ v_ref) / speed
                 across = float(np.linalg.norm(dv - along * v_ref / speed))
                 physical = abs(along) <= along_max + tol and across <= across_max + tol
-            else:
+            elif physical:
                 physical = float(np.linalg.norm(dv)) <= along_max + tol
             if not physical:
                 self.kf.x, self.kf.P = x, P

@@ -20,6 +20,9 @@ seed, closed loop, and scores each run against the projected truth box:
   (IoU < 0.1). Target: none;
 - the lowest altitude of the vehicle. Target: nothing below 4 m.
 
+The table also counts all recoveries, and those onto the target (IoU >= 0.3),
+since a policy that never recovers would meet the targets too.
+
 Prints one line per run as runs finish, then one markdown table per scene and
 tracker (seeds pooled) and the verdict against the targets; exit 1 when a
 target is missed. ``--json`` keeps every run's scores (``--table`` prints them
@@ -108,8 +111,10 @@ def score_run(t: np.ndarray, frame_iou: np.ndarray, lost: np.ndarray, events: li
                     if iou_at(e["frame_t"]) >= ON_IOU]
     false_recoveries = [{"t": e["t"], "iou": iou_at(e["frame_t"])} for e in events
                         if e["kind"] == "recovered" and not iou_at(e["frame_t"]) >= OFF_IOU]
+    on_target = sum(e["kind"] == "recovered" and iou_at(e["frame_t"]) >= ON_IOU for e in events)
     return {"real_losses": real, "false_alarms": false_alarms, "false_recoveries": false_recoveries,
-            "losses": len(losses), "recoveries": sum(e["kind"] == "recovered" for e in events)}
+            "losses": len(losses), "recoveries": sum(e["kind"] == "recovered" for e in events),
+            "recoveries_on_target": on_target}
 
 
 def run_case(scene: str, tracker: str, seed: int, duration: float, out: str | None) -> dict:
@@ -170,8 +175,8 @@ RUN_HEADER = (f"{'scene':16s} {'tracker':9s} {'seed':>4s} {'frames':>6s} {'infra
 
 def table(rows: list[dict]) -> tuple[str, bool]:
     """The markdown table per scene and tracker (seeds pooled), and whether every target is met."""
-    lines = ["| scene | tracker | real losses: declared after (s) | false alarms | false recoveries | lowest altitude (m) |",
-             "|---|---|---|---|---|---|"]
+    lines = ["| scene | tracker | real losses: declared after (s) | false alarms | false recoveries | lowest altitude (m) "
+             "| recoveries (on target) |", "|---|---|---|---|---|---|---|"]
     ok = True
     for scene in dict.fromkeys(r["scene"] for r in rows):
         for tracker in dict.fromkeys(r["tracker"] for r in rows if r["scene"] == scene):
@@ -182,10 +187,13 @@ def table(rows: list[dict]) -> tuple[str, bool]:
             low = min(r["min_z"] for r in rs)
             errors = [r["error"] for r in rs if r["error"]]
             ok &= all(a <= TARGET_DECLARED_S for a in after) and not fa and not fr and low >= FLOOR_M and not errors
-            lost_txt = (f"{len(after)}: max {_fmt(max(after))}, median {_fmt(float(np.median(after)))}" if after
-                        else "none")
+            within = sum(a <= TARGET_DECLARED_S for a in after)
+            lost_txt = (f"{len(after)}, {within} within {TARGET_DECLARED_S:g} s: max {_fmt(max(after))}, "
+                        f"median {_fmt(float(np.median(after)))}" if after else "none")
+            rec = sum(r["recoveries"] for r in rs)
+            on = sum(r.get("recoveries_on_target", 0) for r in rs)
             lines.append(f"| `{scene}` | `{tracker}` | {lost_txt} | {fa} | {fr} | {low:.1f}"
-                         f"{' (' + '; '.join(errors) + ')' if errors else ''} |")
+                         f"{' (' + '; '.join(errors) + ')' if errors else ''} | {rec} ({on}) |")
     return "\n".join(lines), ok
 
 

@@ -215,6 +215,9 @@ def test_params_are_frozen_and_map_the_scene_table():
     ({"flight.prior.car.size_m": "big"}, r"flight\.prior\.car\.size_m: expected a finite number"),
     ({"chase": {"standoff_height_m": 9.0}}, r"chase: unknown key"),  # the chase lives in [flight.chase]
     ({"latency_frames": 0.3}, r"latency_frames: 0\.3 frames is 1\.2 control steps"),
+    # the confidence ramps are the trackers' own parameters now (tracker/confidence.py)
+    ({"flight.confidence.psrm_floor": 2.0}, r"flight\.confidence: unknown key"),
+    ({"flight.loss.recover_size_ratio": 0.5}, r"flight\.loss\.recover_size_ratio: 0\.5 must be >= 1"),
 ])
 def test_flight_table_errors_name_the_key(override, match):
     from scenes.loader import SceneError, load_scene

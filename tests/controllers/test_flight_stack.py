@@ -218,6 +218,9 @@ def test_params_are_frozen_and_map_the_scene_table():
     # the confidence ramps are the trackers' own parameters now (tracker/confidence.py)
     ({"flight.confidence.psrm_floor": 2.0}, r"flight\.confidence: unknown key"),
     ({"flight.loss.recover_size_ratio": 0.5}, r"flight\.loss\.recover_size_ratio: 0\.5 must be >= 1"),
+    ({"flight.prior.car": {"size_m": 4.4, "min_size_m": 1.5, "centre_height_m": 0.75, "max_speed_mps": 20.0,
+                           "max_accel_mps2": 8.0, "min_turn_radius_m": 0.0, "max_lateral_accel_mps2": 70.0}},
+     r"flight\.prior\.car\.min_turn_radius_m: 0\.0 must be positive"),
 ])
 def test_flight_table_errors_name_the_key(override, match):
     from scenes.loader import SceneError, load_scene

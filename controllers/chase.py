@@ -32,11 +32,14 @@ class ConstantVelocityKF:
         Process noise spectral density of the acceleration, (m/s^2)^2 s.
     meas_noise_m : float
         Default position measurement standard deviation, m.
+    init_vel_std : float
+        Velocity standard deviation of the first fix (which starts the filter at rest), m/s.
     """
 
-    def __init__(self, accel_noise: float = 4.0, meas_noise_m: float = 0.8) -> None:
+    def __init__(self, accel_noise: float = 4.0, meas_noise_m: float = 0.8, init_vel_std: float = 2.0) -> None:
         self.q = accel_noise
         self.r = meas_noise_m**2
+        self.init_vel_var = init_vel_std**2
         self._H = np.hstack([np.eye(3), np.zeros((3, 3))])
         self.reset()
 
@@ -48,11 +51,11 @@ class ConstantVelocityKF:
     def initialised(self) -> bool:
         return self.x is not None
 
-    def transition(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """State transition F (6, 6) and process noise Q (6, 6) over ``dt`` s."""
+    def transition(self, dt: float, accel_noise: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """State transition F (6, 6) and process noise Q (6, 6) over ``dt`` s (``accel_noise`` overrides the filter's)."""
         F = np.eye(6)
         F[0:3, 3:6] = dt * np.eye(3)
-        q = self.q
+        q = self.q if accel_noise is None else accel_noise
         Q = np.zeros((6, 6))
         Q[0:3, 0:3] = q * dt**3 / 3 * np.eye(3)
         Q[0:3, 3:6] = Q[3:6, 0:3] = q * dt**2 / 2 * np.eye(3)
@@ -66,9 +69,12 @@ class ConstantVelocityKF:
         self.x = F @ self.x
         self.P = F @ self.P @ F.T + Q
 
-    def predicted(self, dt: float) -> tuple[np.ndarray, np.ndarray]:
-        """State (6,) and covariance (6, 6) ``dt`` s ahead, without changing the filter."""
-        F, Q = self.transition(max(dt, 0.0))
+    def predicted(self, dt: float, accel_noise: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """State (6,) and covariance (6, 6) ``dt`` s ahead, without changing the filter.
+
+        ``accel_noise`` replaces the filter's process noise density for this prediction, (m/s^2)^2 s.
+        """
+        F, Q = self.transition(max(dt, 0.0), accel_noise)
         return F @ self.x, F @ self.P @ F.T + Q
 
     def innovation(self, z: np.ndarray, meas_std_m: float | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -86,7 +92,7 @@ class ConstantVelocityKF:
         r = self.r if meas_std_m is None else meas_std_m**2
         if self.x is None:
             self.x = np.concatenate([z, np.zeros(3)])
-            self.P = np.diag([r] * 3 + [4.0] * 3)
+            self.P = np.diag([r] * 3 + [self.init_vel_var] * 3)
             return
         H = self._H
         S = self.P[0:3, 0:3] + r * np.eye(3)

@@ -9,19 +9,23 @@ from dataclasses import dataclass
 class LossParams:
     """When a track counts as lost and when as recovered (confidence on the common 0-1 scale)."""
 
-    min_confidence: float = 0.2  # below this confidence a measurement is weak (PSRM 3.6 for CPCF), 0-1; [0, 1]
-    lost_after_s: float = 0.5  # weak or rejected measurements for this long (frame time) -> lost, s; range (0, 60]
-    clear_after_good: int = 8  # good measurements in a row that end a run of bad ones; range [1, 1000]
-    gate_chi2: float = 16.0  # innovation gate: squared Mahalanobis distance (3 dof; 16 ~ 99.9 %); range (0, 1000]
-    accel_window_s: float = 1.0  # the estimate's velocity change is checked over spans up to this, s; range (0, 10]
-    accel_slack_mps: float = 0.3  # estimate's velocity noise allowed on top of the target's top accel, m/s; [0, 10]
-    max_range_m: float = 150.0  # a measurement implying a target farther than this is implausible, m; range (0, 2000]
-    size_ratio_max: float = 3.0  # box size may differ from the prior's at the implied range by this factor; [1, 100]
-    recover_confidence: float = 0.6  # while lost, only measurements at least this confident count, 0-1; range [0, 1]
-    recover_after_s: float = 0.6  # consistent confident measurements this long (frame time) -> recovered, s; [0, 60]
-    candidate_gap_s: float = 0.2  # a recovery candidate unseen for longer than this starts over, s; range (0, 10]
+    min_confidence: float = 0.2  # a measurement below this confidence is weak, 0-1 (PSRM 3.6 for the CPCF family)
+    lost_after_s: float = 0.5  # weak or rejected measurements for this long (frame time) -> lost, s
+    clear_after_good: int = 8  # good measurements in a row that end a run of bad ones
+    gate_chi2: float = 16.0  # innovation gate: squared Mahalanobis distance (3 dof; 16 ~ 99.9 %)
+    accel_window_s: float = 1.0  # the estimate's velocity change is checked over spans up to this, s
+    accel_slack_mps: float = 0.3  # velocity noise of the estimate allowed on top of the target's top acceleration, m/s
+    max_range_m: float = 150.0  # a measurement implying a target farther than this is implausible, m
+    size_ratio_max: float = 3.0  # box size may differ from the prior's at the implied range by this factor
+    recover_confidence: float = 0.6  # while lost, only measurements at least this confident count, 0-1
+    recover_after_s: float = 1.0  # evidence of the target for this long (frame time) -> recovered, s
+    recover_after_found_only_s: float = 2.0  # the same for trackers whose confidence is no evidence (found/lost), s
+    candidate_gap_s: float = 0.2  # a recovery candidate unseen for longer than this starts over, s
     recover_gate_m: float = 4.0  # while lost: radius around the last estimate at the moment of loss, m,
-    # widened by the target's top speed times the time since the loss; range (0, 500]
+    # widened by the target's top speed times the time since the loss
+    recover_size_ratio: float = 1.5  # a candidate's box size at its range may differ from the target's by this factor
+    recover_gate_chi2: float = 13.3  # candidate vs predicted motion: squared Mahalanobis distance (x, y, vx, vy; ~99 %)
+    recover_moving_chi2: float = 9.2  # found/lost trackers: the candidate's speed must differ from 0 by this (2 dof, 99 %)
 
 
 @dataclass(frozen=True)
@@ -31,9 +35,9 @@ class TrackEvent:
     time: float  # availability time of the deciding measurement, s
     kind: str  # "lost" or "recovered"
     score: float  # the tracker's raw score of that measurement
-    confidence: float  # its normalised confidence, 0-1
+    confidence: float  # its confidence, 0-1
     frame_time: float  # exposure time of that measurement's frame, s
-    reason: str  # why the last measurement was judged as it was ("weak", "gate", "implausible: ...", "ok")
+    reason: str  # why the last measurement was judged as it was ("weak", "gate", "implausible: ...", "size", "ok", ...)
 
     def as_dict(self) -> dict:
         return {"t": self.time, "kind": self.kind, "score": self.score, "confidence": self.confidence,
@@ -47,10 +51,18 @@ class TrackLossPolicy:
     bad; a run of bad ones spanning ``lost_after_s`` of frame time declares
     a loss. While lost, every measurement is a recovery candidate or not; a
     run of candidates spanning ``recover_after_s`` recovers.
+
+    Parameters
+    ----------
+    params : LossParams
+    recover_after_s : float, optional
+        Overrides ``params.recover_after_s`` (the flight stack asks
+        ``recover_after_found_only_s`` of trackers whose confidence is no evidence), s.
     """
 
-    def __init__(self, params: LossParams = LossParams()) -> None:
+    def __init__(self, params: LossParams = LossParams(), recover_after_s: float | None = None) -> None:
         self.params = params
+        self.recover_after_s = params.recover_after_s if recover_after_s is None else float(recover_after_s)
         self.reset()
 
     def reset(self) -> None:
@@ -86,7 +98,7 @@ class TrackLossPolicy:
         if not self.lost and span >= p.lost_after_s - 1e-9:
             self.lost, self.lost_at, self._run_start = True, frame_time, None
             return TrackEvent(time, "lost", score, confidence, frame_time, reason)
-        if self.lost and span >= p.recover_after_s - 1e-9:
+        if self.lost and span >= self.recover_after_s - 1e-9:
             self.lost, self.lost_at, self._run_start, self._good_streak = False, None, None, 0
             return TrackEvent(time, "recovered", score, confidence, frame_time, reason)
         return None

@@ -25,7 +25,6 @@ MAX_COORD_M = 10_000.0  # waypoint coordinates: the spline is sampled every 5 cm
 MIN_PATH_M = 0.1  # a waypoint path shorter than this has no direction to move along
 MAX_ALTITUDE_M = 500.0  # heights above the ground (target, chase, ceiling): the legal ceiling for small UAVs is 120 m
 MAX_WIND_MPS = 30.0  # mean wind per axis (a storm; small UAVs stop flying near 15 m/s)
-MAX_PSRM = 100.0  # ends of the PSRM confidence ramp, PSRM units (the default ramp is 2-10; found/lost peers say 50)
 MAX_NESTING = 12  # tables and arrays a scene file may nest (the format needs 5: target.trajectory.waypoints[i][j])
 # Names end up in folder names and in the MJCF model attribute: no path separators, quotes or markup.
 _UNSAFE_NAME = re.compile(r'[/\\"<>&\x00-\x1f\x7f]')
@@ -246,10 +245,7 @@ _RANGES: tuple[tuple[str, Any, str], ...] = (
     ("flight.estimator.accel_noise", *_in(0, 1000, "(m/s^2)^2 s", **_POSITIVE)),
     ("flight.estimator.meas_std_m", *_in(0, 100, "m", **_POSITIVE)),
     ("flight.estimator.meas_std_per_m", *_in(0, 1, "m per m")),
-    ("flight.confidence.psrm_floor", *_in(0, MAX_PSRM)),
-    ("flight.confidence.psrm_full", *_in(0, MAX_PSRM, **_POSITIVE)),
-    ("flight.confidence.siamese_floor", *_in(0, 1)),
-    ("flight.confidence.siamese_full", *_in(0, 1, **_POSITIVE)),
+    ("flight.estimator.steady_accel_noise", *_in(0, 1000, "(m/s^2)^2 s", **_POSITIVE)),
     ("flight.loss.min_confidence", *_in(0, 1)),
     ("flight.loss.lost_after_s", *_in(0, 60, "s", **_POSITIVE)),
     ("flight.loss.clear_after_good", *_in(1, 1000)),
@@ -260,6 +256,10 @@ _RANGES: tuple[tuple[str, Any, str], ...] = (
     ("flight.loss.size_ratio_max", *_in(1, 100)),
     ("flight.loss.recover_confidence", *_in(0, 1)),
     ("flight.loss.recover_after_s", *_in(0, 60, "s")),
+    ("flight.loss.recover_after_found_only_s", *_in(0, 60, "s")),
+    ("flight.loss.recover_size_ratio", *_in(1, 100)),
+    ("flight.loss.recover_gate_chi2", *_in(0, 1000, **_POSITIVE)),
+    ("flight.loss.recover_moving_chi2", *_in(0, 1000)),
     ("flight.loss.candidate_gap_s", *_in(0, 10, "s", **_POSITIVE)),
     ("flight.loss.recover_gate_m", *_in(0, 500, "m", **_POSITIVE)),
     ("flight.search.climb_m", *_in(0, 50, "m")),
@@ -280,7 +280,9 @@ _RANGES: tuple[tuple[str, Any, str], ...] = (
         ("min_size_m", _in(0, 50, "m", **_POSITIVE)),
         ("centre_height_m", _in(0, 10, "m")),
         ("max_speed_mps", _in(0, MAX_SPEED_MPS, "m/s", **_POSITIVE)),
-        ("max_accel_mps2", _in(0, 100, "m/s^2", **_POSITIVE)))),
+        ("max_accel_mps2", _in(0, 100, "m/s^2", **_POSITIVE)),
+        ("min_turn_radius_m", _in(0, 1000, "m", **_POSITIVE)),
+        ("max_lateral_accel_mps2", _in(0, 100, "m/s^2", **_POSITIVE)))),
 )
 
 
@@ -373,12 +375,6 @@ def _check_relations(cfg: SceneConfig, source: str) -> None:
         if not lo <= start <= hi:
             limits = name.replace("start_", "").replace("_deg", "_range_deg")
             refuse(f"gimbal.{name}", f"{start:g} deg is outside gimbal.{limits} [{lo:g}, {hi:g}] deg")
-    conf = cfg.flight.confidence
-    for family, floor, full in (("psrm", conf.psrm_floor, conf.psrm_full),
-                                ("siamese", conf.siamese_floor, conf.siamese_full)):
-        if not floor < full:
-            refuse(f"flight.confidence.{family}_floor", f"{floor:g} must be below {family}_full {full:g} "
-                   "(the floor maps to confidence 0 and the full value to 1)")
     for kind in ("car", "person", "drone"):
         prior = cfg.flight.prior.of(kind)
         if prior.min_size_m > prior.size_m:

@@ -32,6 +32,7 @@ class Oracle:
     features = ["ground-truth"]
     deterministic = True
     diagnostics = False
+    confidence_is_evidence = True  # its found flag is the truth itself
 
     def __init__(self) -> None:
         self._done: deque[TrackResult] = deque()
@@ -41,6 +42,11 @@ class Oracle:
     def pending(self) -> int:
         """Frames submitted and not yet collected."""
         return len(self._done)
+
+    @staticmethod
+    def confidence(score: float) -> float:
+        """1 while the target projects into the image (score :data:`ORACLE_SCORE`), 0 otherwise."""
+        return 1.0 if score >= 0.5 * ORACLE_SCORE else 0.0
 
     def submit(self, k: int, frame: np.ndarray, init_box=None, *, truth_box) -> None:
         """Take frame ``k``'s truth as its result.
@@ -60,13 +66,13 @@ class Oracle:
         if self._closed:
             raise RuntimeError("the oracle is closed")
         if init_box is not None:
-            self._done.append(TrackResult(box=tuple(float(v) for v in init_box), score=ORACLE_SCORE))
+            self._done.append(TrackResult(box=tuple(float(v) for v in init_box), score=ORACLE_SCORE, confidence=1.0))
             return
         box = np.asarray(truth_box, float) if truth_box is not None else np.full(4, math.nan)
         if not np.all(np.isfinite(box)):
-            self._done.append(TrackResult(box=(math.nan,) * 4, score=0.0))
+            self._done.append(TrackResult(box=(math.nan,) * 4, score=0.0, confidence=0.0))
         else:
-            self._done.append(TrackResult(box=tuple(float(v) for v in box), score=ORACLE_SCORE))
+            self._done.append(TrackResult(box=tuple(float(v) for v in box), score=ORACLE_SCORE, confidence=1.0))
 
     def collect(self, timeout_s: float | None = None) -> tuple[TrackResult, float]:
         """The oldest submitted frame's result and its compute time (0 s)."""

@@ -14,7 +14,6 @@ import cv2
 import numpy as np
 
 from controllers.chase import standoff_error
-from controllers.confidence import normalised_confidence, tracker_family
 from controllers.flight_stack import FlightStack, Measurement, Platform, VehicleState
 from controllers.safety import Airspace
 from scenes.config import SceneConfig
@@ -149,11 +148,8 @@ class ClosedLoop:
         else:
             self.tracking = InlineTracker(build_tracker(source, cn_table=options.cn_table), spec=options.tracker)
         self.tracker = self.tracking  # name, deterministic, features and diagnostics, wherever it runs
-        # Interim, until the flight stack reads each tracker's own confidence: built-ins keep their mapping by
-        # name; any other tracker's score is its confidence, clipped to [0, 1] (controllers.confidence "score").
-        family_name = options.tracker if source.kind in ("built-in", "oracle") else "score"
-        self.stack = FlightStack(cfg.flight, platform_of(w, self.K), airspace_of(w), cfg.target.kind, family_name)
-        self._family = tracker_family(family_name)
+        self.stack = FlightStack(cfg.flight, platform_of(w, self.K), airspace_of(w), cfg.target.kind,
+                                 confidence_is_evidence=self.tracking.confidence_is_evidence)
         self.jitter = JitterMeter(w.dt) if w.vibration.active else None
         self._camera_rots = np.empty((cfg.rates.physics_hz // cfg.rates.control_hz, 3, 3))  # one control step's
         self.stop_requested = False  # set from a signal handler: the run ends cleanly at the next frame boundary
@@ -252,7 +248,8 @@ class ClosedLoop:
         step = ex.k * self._cpf + steps
         self._queue.push(step, Measurement(frame_time=ex.t, available_time=step * dt_ctrl,
                                            box=np.asarray(ex.result.box, float), score=float(ex.result.score),
-                                           cam_pos=ex.state.cam_pos, cam_rot=ex.state.cam_rot))
+                                           confidence=float(ex.result.confidence), cam_pos=ex.state.cam_pos,
+                                           cam_rot=ex.state.cam_rot))
 
     def _fly(self, ex: _Exposure) -> None:
         """The control steps and physics of frame ``ex.k``'s interval.
@@ -306,8 +303,7 @@ class ClosedLoop:
             in_frame=bool(tr.in_frame), target_pos=np.asarray(tr.position, float),
             target_vel=np.asarray(tr.velocity, float), target_yaw=float(tr.yaw), tracked=res is not None,
             track_box=np.asarray(res.box, float) if res is not None else nan4, score=score,
-            confidence=normalised_confidence(self._family, score, self.cfg.flight.confidence) if res is not None
-            else math.nan,
+            confidence=float(res.confidence) if res is not None else math.nan,
             h_k=float(res.h_k) if res is not None and res.h_k is not None else math.nan,
             uav_pos=st.position, uav_vel=st.velocity, uav_rot=st.rotation, cam_pos=st.cam_pos,
             cam_rot=st.cam_rot @ _MUJOCO_TO_RDF,

@@ -201,10 +201,8 @@ _CHASE = str(Path(__file__).resolve().parents[2] / "scenes" / "chase_car.toml")
 @pytest.mark.parametrize("overrides,match", [
     ({"vehicle.inertia_kgm2": [1e-300, 1e-300, 1e-300]}, r"vehicle\.inertia_kgm2: .* each must be in \[1e-05, 10\]"),
     ({"vehicle.inertia_kgm2": [0.01, 0.01, 0.05]}, r"vehicle\.inertia_kgm2: .*z moment exceeds the sum of the other two"),
-    ({"flight.confidence.psrm_floor": 5.0, "flight.confidence.psrm_full": 5.0},
-     r"flight\.confidence\.psrm_floor: 5 must be below psrm_full 5"),
-    ({"flight.confidence.psrm_floor": 12.0}, r"flight\.confidence\.psrm_floor: 12 must be below psrm_full 10"),
-    ({"flight.confidence.siamese_floor": 0.995}, r"flight\.confidence\.siamese_floor: 0\.995 must be below"),
+    # the confidence ramps moved into the trackers' own parameters (tracker/confidence.py): the table is gone
+    ({"flight.confidence.psrm_floor": 5.0, "flight.confidence.psrm_full": 5.0}, r"flight\.confidence: unknown key"),
     ({"vehicle.start_pos_m": [1e6, 0.0, 12.0]}, r"vehicle\.start_pos_m: .* each must be in \[-10000, 10000\] m"),
     ({"vehicle.start_pos_m": [200.0, 0.0, 12.0]}, r"vehicle\.start_pos_m: .* outside the geofence: .* \+-100 m"),
     ({"vehicle.start_pos_m": [0.0, 0.0, 90.0]}, r"vehicle\.start_pos_m: .* start height must be in \(0\.5, 80\] m"),

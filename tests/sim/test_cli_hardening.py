@@ -85,10 +85,7 @@ _PATH = "[target.trajectory]\nwaypoints = [[0, 0], [50, 0]]\n"
     (("[camera]\nwidth = 16\nheight = 16\n" + _PATH).encode(), "camera.width"),
     (("a = " + "[" * 500 + "]" * 500 + "\n").encode(), "nest too deep"),
     (("[vehicle]\ninertia_kgm2 = [1e-300, 1e-300, 1e-300]\n" + _PATH).encode(), "vehicle.inertia_kgm2"),
-    (("[flight.confidence]\npsrm_floor = 5.0\npsrm_full = 5.0\n" + _PATH).encode(),
-     "flight.confidence.psrm_floor: 5 must be below psrm_full 5"),
-    (("[flight.confidence]\npsrm_floor = 12.0\npsrm_full = 4.0\n" + _PATH).encode(),
-     "flight.confidence.psrm_floor: 12 must be below psrm_full 4"),
+    (("[flight.confidence]\npsrm_floor = 5.0\npsrm_full = 5.0\n" + _PATH).encode(), "flight.confidence: unknown key"),
     (("[vehicle]\nstart_pos_m = [1e6, 0.0, 12.0]\n" + _PATH).encode(), "vehicle.start_pos_m"),
     (("[vehicle]\nstart_pos_m = [300.0, 0.0, 12.0]\n" + _PATH).encode(), "outside the geofence"),
 ])

@@ -69,8 +69,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
+    from sim.experiments.pool import StopSignals
     from sim.experiments.report import write_report
-    from sim.experiments.sweep import load_sweep, run_sweep
+    from sim.experiments.sweep import check_trackers, load_records, load_sweep, run_sweep
 
     if args.workers < 1:
         raise CLIError(f"--workers must be >= 1, got {args.workers}")
@@ -80,18 +81,36 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             raise CLIError(f"--seeds must be >= 1, got {args.seeds}")
         sweep = sweep.with_seeds(args.seeds)
     out = Path(args.out) if args.out else Path("sweeps") / safe_path_name(sweep.name)
+    check_trackers(sweep.trackers)  # before anything is written: a tracker that cannot be built refuses the sweep
     _writable_folder(out, "sweep folder")
     total = len(sweep.runs())
-    with tqdm(total=total, desc=f"sweep {sweep.name}", unit="run", disable=args.quiet) as bar:
-        def progress(done, failed, remaining):
-            bar.n = done + failed
-            bar.set_postfix(done=done, failed=failed, remaining=remaining)
-            bar.refresh()
-        records = run_sweep(sweep, out, workers=args.workers, ray_address=args.ray, progress=progress,
-                            retry_failed=args.retry_failed)
-    report = write_report(sweep, records, out)
-    failed = sum(1 for r in records if not r.get("ok"))
-    print(f"{len(records)} runs ({failed} failed) -> {out / 'results.csv'}; report: {report}")
+    with StopSignals() as stop:
+        with tqdm(total=total, desc=f"sweep {sweep.name}", unit="run", disable=args.quiet) as bar:
+            def progress(done, failed, remaining):
+                bar.n = done + failed
+                bar.set_postfix(done=done, failed=failed, remaining=remaining)
+                bar.refresh()
+            run_sweep(sweep, out, workers=args.workers, ray_address=args.ray, progress=progress,
+                      retry_failed=args.retry_failed, stop=stop, check=False)
+        records, _ = load_records(sweep, out)
+        report = write_report(sweep, records, out) if records else None
+    failed = sum(1 for r in records if r.get("outcome") == "error")
+    crashed = sum(1 for r in records if r.get("outcome") == "crashed")
+    if stop.requested:
+        print(f"uavtrack sweep: stopped by {stop.name}: {len(records)} of {total} runs done are kept in "
+              f"{out / 'runs'}; results.csv, summary.json" + (" and report.md" if report else "")
+              + " are written for them (run the same command again to go on)", file=sys.stderr)
+        return stop.exit_code
+    print(f"{len(records)} runs ({crashed} crashed, {failed} failed) -> {out / 'results.csv'}; report: {report}")
+    return 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from sim.experiments.report import rebuild
+
+    path, found, planned = rebuild(Path(args.out), args.sweep)
+    print(f"rebuilt results.csv, paired.csv, survival.csv and {path} from {found} of {planned} runs in "
+          f"{Path(args.out) / 'runs'}")
     return 0
 
 
@@ -460,6 +479,12 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
     sweep.set_defaults(func=_cmd_sweep)
 
+    report = sub.add_parser("report", help="rebuild a sweep's results.csv, paired.csv, survival.csv and report.md "
+                                           "from OUT/runs/ (runs nothing)")
+    report.add_argument("out", metavar="OUT", help="the sweep's output folder")
+    report.add_argument("--sweep", help="sweep .toml (default: the definition OUT/summary.json recorded)")
+    report.set_defaults(func=_cmd_report)
+
     export = sub.add_parser("export", help="write a scene's run as a UAV123-layout sequence")
     export.add_argument("scene")
     export.add_argument("--out", required=True, help="dataset folder (data_seq/, anno/, sequences.json)")
@@ -488,7 +513,7 @@ def main(argv: list[str] | None = None) -> int:
 
     args = build_parser().parse_args(argv)
     errors: tuple[type[BaseException], ...] = (CLIError, TrackerError)
-    if args.command in ("scenes", "render", "run", "sweep", "export"):
+    if args.command in ("scenes", "render", "run", "sweep", "export", "report"):
         import sim  # noqa: F401  (MUJOCO_GL default before mujoco loads)
         from scenes.loader import SceneError
         from sim.sensors.camera import RenderError

@@ -1,10 +1,12 @@
 """Report of a sweep: paired differences from the baseline, robustness curves, ranking, track survival, power.
 
 ``write_report`` writes ``OUT/report.md`` with its figures, ``OUT/paired.csv``
-(one row per parameter, value, metric and tracker against the baseline, and
-per contrast: tracker against the contrast's reference) and
+(one row per selection of runs, parameter, value, metric and tracker against
+the baseline, and per contrast: tracker against the contrast's reference) and
 ``OUT/survival.csv`` (Kaplan-Meier median time to first loss per tracker and
-level). The statistics are in :mod:`sim.experiments.stats`.
+level). :func:`rebuild` makes all of it, and ``results.csv``, again from
+``OUT/runs/`` alone (``uavtrack report OUT``). The statistics, and the rule
+that counts a crash as the worst outcome, are in :mod:`sim.experiments.stats`.
 """
 
 from __future__ import annotations
@@ -23,8 +25,10 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from scipy import stats as sps  # noqa: E402
 
+from scenes.loader import SceneError  # noqa: E402
+
 from . import stats  # noqa: E402
-from .sweep import Sweep  # noqa: E402
+from .sweep import Sweep, load_records, load_sweep, write_results_csv  # noqa: E402
 
 ALPHA = 0.05  # family-wise significance level after Holm
 POWER = 0.8  # power target of the seed estimate
@@ -41,11 +45,13 @@ _SHORT = {"in_frame_ratio": "in-frame", "auc": "AUC", "precision": "precision", 
 
 
 def _value(rec: dict, section: str, key: str, duration: float | None = None) -> float:
-    """A run's metric; a run that never lost the target counts its own length as time to first loss."""
-    summary = rec.get("summary") or {}
-    v = (summary.get(section) or {}).get(key)
-    if key == "time_to_first_loss_s" and v is None and summary:
-        return float(summary.get("runtime", {}).get("sim_seconds", duration or math.nan))
+    """A run's metric: the paired metrics over its planned frames (a crash counts as failures, see
+    :func:`stats.planned_value`; a run never lost counts its length as time to first loss), others as recorded."""
+    if not stats.has_result(rec):
+        return math.nan
+    if key in stats.PLANNED_METRICS:
+        return stats.planned_value(rec, key)
+    v = ((rec.get("summary") or {}).get(section) or {}).get(key)
     return float(v) if v is not None else math.nan
 
 
@@ -95,17 +101,10 @@ def _csv_cell(v):
 
 
 def _survival_inputs(records: list[dict]) -> tuple[np.ndarray, np.ndarray]:
-    """Durations (s) and loss flags of runs with a summary; censored at the run's own end when never lost."""
-    t, e = [], []
-    for r in records:
-        s = r.get("summary") or {}
-        end = float(s.get("runtime", {}).get("sim_seconds", math.nan))
-        loss = (s.get("closed_loop") or {}).get("time_to_first_loss_s")
-        if not math.isfinite(end):
-            continue
-        t.append(float(loss) if loss is not None else end)
-        e.append(loss is not None)
-    return np.asarray(t, float), np.asarray(e, bool)
+    """Durations (s) and event flags of the runs with a result (:func:`stats.survival_time`): the first loss, or a
+    crash before any loss, is an event; a run never lost is censored at its end."""
+    pairs = [p for p in (stats.survival_time(r) for r in records) if p is not None]
+    return np.asarray([p[0] for p in pairs], float), np.asarray([p[1] for p in pairs], bool)
 
 
 def _levels(sweep: Sweep, records: list[dict], param: str) -> list:
@@ -119,7 +118,7 @@ def _records_at(records: list[dict], param: str, value) -> list[dict]:
     return [r for r in records if param in r["params"] and r["params"][param] == value]
 
 
-def write_report(sweep: Sweep, records: list[dict], out: Path) -> Path:
+def write_report(sweep: Sweep, records: list[dict], out: Path, planned: int | None = None) -> Path:
     """Write ``out/report.md``, its PNGs, ``out/paired.csv`` and ``out/survival.csv``; returns the report path.
 
     Parameters
@@ -129,27 +128,43 @@ def write_report(sweep: Sweep, records: list[dict], out: Path) -> Path:
     out : Path
         The sweep's output folder; ``summary.json`` there, if present,
         supplies the wall time and runs per minute.
+    planned : int, optional
+        Runs the sweep defines (default: ``len(sweep.runs())``), to say how
+        many are missing.
     """
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    ok = [r for r in records if r.get("ok")]
-    failed = [r for r in records if not r.get("ok")]
-    duration = max((r["summary"]["runtime"]["sim_seconds"] for r in ok), default=0.0)
+    planned = len(sweep.runs()) if planned is None else planned
+    kinds = [r.get("outcome") or stats.outcome(r) for r in records]
+    usable = [r for r, k in zip(records, kinds) if k != stats.ERROR]
+    crashed = [r for r, k in zip(records, kinds) if k == stats.CRASHED]
+    errors = [r for r, k in zip(records, kinds) if k == stats.ERROR]
+    complete = [r for r, k in zip(records, kinds) if k == stats.COMPLETED]
+    duration = max((r["summary"]["runtime"]["sim_seconds"] for r in complete), default=sweep.duration_s or 0.0)
     varying = analysed_parameters(sweep)
     params = list(varying) or [stats.NO_PARAMETER]
     rows = stats.paired_rows(records, comparisons=sweep.comparisons(), swept=varying,
-                             metrics=[k for _, k, _ in PAIRED], value_of=metric_of)
-    write_paired_csv(rows, out / "paired.csv")
+                             metrics=[k for _, k, _ in PAIRED], value_of=metric_of, alpha=ALPHA, power=POWER)
+    clear = stats.paired_rows(records, comparisons=sweep.comparisons(), swept=varying,
+                              metrics=[k for _, k, _ in PAIRED], value_of=metric_of, alpha=ALPHA, power=POWER,
+                              pair_filter=stats.both_unoccluded, runs=stats.UNOCCLUDED)
+    write_paired_csv(rows + clear, out / "paired.csv")
     significant = [r for r in rows if math.isfinite(r.p_holm) and r.p_holm <= ALPHA]
 
+    missing = planned - len(records)
     lines = [f"# Sweep `{sweep.name}`", "",
              f"Base scene `{sweep.base_scene}`, trackers {', '.join(f'`{t}`' for t in sweep.trackers)} "
-             f"(baseline `{sweep.baseline}`), seeds {_seed_text(sweep.seeds)}, {len(records)} runs "
-             f"({len(failed)} failed). Every tracker ran every cell with the same seeds, so each seed is a paired "
-             "comparison with the baseline.", ""]
+             f"(baseline `{sweep.baseline}`), seeds {_seed_text(sweep.seeds)}, {len(records)} runs: "
+             f"{len(complete)} completed, {len(crashed)} crashed (counted as failures), {len(errors)} errors"
+             + (f"; {missing} of the {planned} planned runs are not done" if missing else "")
+             + ". Every tracker ran every cell with the same seeds, so each seed is a paired comparison with the "
+             "baseline.", ""]
+    lines += _code_lines(out / "summary.json")
     lines += _throughput_lines(out / "summary.json")
+    lines += _crash_rule_lines(crashed)
     lines += _verdict_lines(sweep, rows, significant)
-    lines += _ranking_lines(sweep, ok, duration, rows)
+    lines += _unoccluded_lines(sweep, records, rows, clear, params)
+    lines += _ranking_lines(sweep, usable, duration, rows)
     for param in params:
         name = _difference_figure(sweep, rows, param, out)
         if name:
@@ -160,23 +175,110 @@ def write_report(sweep: Sweep, records: list[dict], out: Path) -> Path:
                       f"Holm (α = {ALPHA}), hollow ones are not.", "",
                       f"![difference vs {param}]({name})", ""]
     for param in params:
-        name = _robustness_figure(sweep, ok, param, duration, out)
+        name = _robustness_figure(sweep, usable, param, duration, out)
         lines += [f"## Robustness vs `{param}`", "",
                   "Mean over seeds (and over the other swept parameters) with its 95 % t-interval; a run that "
-                  f"never lost the target counts its full length ({duration:g} s) as time to first loss.", "",
+                  f"never lost the target counts its full length ({duration:g} s) as time to first loss, a crashed "
+                  "run its scores over its planned frames.", "",
                   f"![{param}]({name})", ""]
-        lines += breakdown_table(sweep, ok, param, duration, rows)
+        lines += breakdown_table(sweep, usable, param, duration, rows)
     lines += _survival_section(sweep, records, params, out)
+    lines += _resolution_lines(sweep, rows)
     lines += _power_lines(sweep, records, rows)
-    if failed:
-        lines += ["## Failed runs", "", "Failed runs are left out of the paired comparisons (their pairs are dropped; "
-                  "`n` in `paired.csv` counts the pairs kept).", "",
+    if crashed:
+        lines += ["## Crashed runs", "",
+                  "Counted as failures over their planned frames (see the rule above), and as a loss at the crash in "
+                  "the survival curves.", "", "| tracker | seed | parameters | frames flown | error |",
+                  "|---|---|---|---|---|"]
+        lines += [f"| `{r['tracker']}` | {r['seed']} | {r['params']} | {r['summary'].get('frames')}/"
+                  f"{r['summary'].get('frames_planned')} | {r.get('error')} |" for r in crashed]
+        lines.append("")
+    if errors:
+        lines += ["## Failed runs (errors)", "",
+                  "Runs that failed for a reason other than the flight (an exception in the code, a missing asset, a "
+                  "worker that died) have no result: they are left out of the comparisons (their pairs are dropped; "
+                  "`n` in `paired.csv` counts the pairs kept). `uavtrack sweep --retry-failed` runs them again.", "",
                   "| tracker | seed | parameters | error |", "|---|---|---|---|"]
-        lines += [f"| `{r['tracker']}` | {r['seed']} | {r['params']} | {r.get('error')} |" for r in failed]
+        lines += [f"| `{r['tracker']}` | {r['seed']} | {r['params']} | {r.get('error')} |" for r in errors]
         lines.append("")
     path = out / "report.md"
-    path.write_text("\n".join(lines) + "\n")
+    tmp = out / "report.md.tmp"
+    tmp.write_text("\n".join(lines) + "\n")
+    os.replace(tmp, path)
     return path
+
+
+def rebuild(out: Path, sweep_file: str | Path | None = None) -> tuple[Path, int, int]:
+    """``uavtrack report OUT``: write ``results.csv``, ``paired.csv``, ``survival.csv``, ``report.md`` and its figures
+    again from ``OUT/runs/`` alone, running nothing.
+
+    Parameters
+    ----------
+    out : Path
+        A sweep's output folder.
+    sweep_file : path, optional
+        The sweep's definition; by default the one ``OUT/summary.json``
+        recorded (with the seeds of its latest invocation, ``--seeds`` included).
+
+    Returns
+    -------
+    (report path, runs found, runs planned)
+
+    Raises
+    ------
+    SceneError
+        ``OUT`` holds no runs, or no definition of the sweep.
+    """
+    out = Path(out)
+    if not (out / "runs").is_dir():
+        raise SceneError(f"{out}: no sweep here (no runs/ folder)")
+    if sweep_file is not None:
+        sweep = load_sweep(sweep_file)
+    else:
+        summary = out / "summary.json"
+        try:
+            definition = json.loads(summary.read_text()).get("sweep")
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError, AttributeError):
+            definition = None
+        if not isinstance(definition, dict):
+            raise SceneError(f"{summary}: missing, unreadable or without the sweep's definition; pass --sweep FILE")
+        try:
+            sweep = Sweep.from_dict(definition)
+        except (KeyError, TypeError, ValueError) as exc:
+            raise SceneError(f"{summary}: sweep: malformed definition ({exc}); pass --sweep FILE") from None
+    records, missing = load_records(sweep, out)
+    if not records:
+        raise SceneError(f"{out / 'runs'}: none of the {len(missing)} runs of sweep {sweep.name!r} is there")
+    write_results_csv(sweep, records, out / "results.csv")
+    planned = len(sweep.runs())
+    return write_report(sweep, records, out, planned), len(records), planned
+
+
+def _code_lines(path: Path) -> list[str]:
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return []
+    commits = data.get("commits") or []
+    if not commits:
+        return []
+    text = (f"**Code**: commit `{commits[0][:12]}`" if len(commits) == 1
+            else "**Code**: commits " + ", ".join(f"`{c[:12]}`" for c in commits))
+    if data.get("mixed_code"):
+        text += (" — **mixed**: the runs come from more than one commit, or from a tree with uncommitted changes "
+                 "(`summary.json` → `sessions[].code`), so they may not all be the same code.")
+    else:
+        text += ", clean tree."
+    return [text, ""]
+
+
+def _crash_rule_lines(crashed: list[dict]) -> list[str]:
+    return ["**Crashes count as failures.** A run that ended in `SimulationDiverged` (the vehicle hit the ground or "
+            "its physics blew up) is scored over its planned frames: the frames after the crash count as out of "
+            "frame, with IoU 0 and an infinite centre error, in the in-frame ratio, precision and AUC; in the "
+            "survival curves the crash is a loss at its time, never a censoring"
+            + (f" ({len(crashed)} crashed run{'s' if len(crashed) != 1 else ''} here, listed at the end)."
+               if crashed else " (no run crashed here)."), ""]
 
 
 def analysed_parameters(sweep: Sweep) -> tuple[str, ...]:
@@ -281,9 +383,9 @@ def _verdict_lines(sweep: Sweep, rows: list[stats.PairedRow], significant: list[
                       "add nothing).", ""]
     short = [r for r in rows if r.dropped]
     if short:
-        lines += [f"{len(short)} of {len(rows)} rows lost pairs because a run failed, is missing or has no value for "
-                  "the metric (e.g. AUC of a run whose tracker never produced a scored frame); those pairs are "
-                  "dropped and `n` in `paired.csv` counts the pairs kept.", ""]
+        lines += [f"{len(short)} of {len(rows)} rows lost pairs because a run is an error, is missing or has no value "
+                  "for the metric (e.g. AUC of a completed run whose tracker never produced a scored frame); those "
+                  "pairs are dropped and `n` in `paired.csv` counts the pairs kept.", ""]
     return lines
 
 
@@ -437,13 +539,12 @@ def breakdown_table(sweep: Sweep, ok: list[dict], param: str, duration: float,
 
 def _survival_section(sweep: Sweep, records: list[dict], params: list[str], out: Path) -> list[str]:
     """Kaplan-Meier curves of time to first loss per tracker and level, and ``survival.csv`` with the medians."""
-    usable = [r for r in records if r.get("summary")]
+    usable = [r for r in records if stats.has_result(r)]
     lines = ["## Survival of the track", "",
              "Kaplan-Meier estimate of the time to the first track loss, per tracker and level; a run that never lost "
-             "the target is censored at its end (`+` marks). Runs that ended early with a summary (e.g. a crash) "
-             "count their loss if one came first, else are censored when they ended; runs without a summary are "
-             f"left out ({len(records) - len(usable)} here). Median: the first time S(t) ≤ 0.5, "
-             "\"not reached\" when the curve stays above 0.5.", ""]
+             "the target is censored at its end (`+` marks). A crash before any loss is a loss at the crash, not a "
+             f"censoring. Runs with an error have no result and are left out ({len(records) - len(usable)} here). "
+             "Median: the first time S(t) ≤ 0.5, \"not reached\" when the curve stays above 0.5.", ""]
     csv_rows = []
     for param in params:
         values = _levels(sweep, usable, param) if param != stats.NO_PARAMETER else [""]
@@ -514,7 +615,7 @@ def _power_lines(sweep: Sweep, records: list[dict], rows: list[stats.PairedRow])
         return []
     cells: dict[tuple[str, str], dict[int, float]] = defaultdict(dict)
     for r in records:
-        if r.get("ok"):
+        if stats.has_result(r):
             v = metric_of(r, "auc")
             if math.isfinite(v):
                 cells[(json.dumps(sorted(r["params"].items())), r["tracker"])][r["seed"]] = v
@@ -556,3 +657,126 @@ def _power_lines(sweep: Sweep, records: list[dict], rows: list[stats.PairedRow])
                   f"2^(1−n)), so plan for at least **{_seeds(plan)}**; this sweep has {len(sweep.seeds)}. "
                   "`uavtrack sweep --seeds N` reruns with seeds 1..N and reuses the runs already done.", ""]
     return lines
+
+
+def _fmt_mdd(v: float) -> str:
+    if math.isinf(v):
+        return "∞"
+    return f"{v:.3f}" if math.isfinite(v) else "–"
+
+
+def _resolution_lines(sweep: Sweep, rows: list[stats.PairedRow]) -> list[str]:
+    """Per comparison: the observed mean difference beside the smallest one its pairs resolve at POWER after Holm."""
+    if len(sweep.trackers) < 2:
+        return []
+    lines = ["## What the seeds can resolve", "",
+             f"For each comparison and level: the observed mean paired difference, then the smallest difference "
+             f"these pairs would find significant with probability {POWER:g} after Holm (the *minimum detectable "
+             f"difference*, MDD): (t_(n−1, 1−α/(2m)) + t_(n−1, {POWER:g}))·σ_d/√n with the observed σ_d, n pairs "
+             f"and m the tests of the family (α/m is Holm's threshold for its first test, the worst case). "
+             "`*`: significant after Holm. ∞: too few pairs for the exact sign-flip test to reach significance at "
+             "all; –: no spread to estimate (fewer than 2 pairs, or every pair tied). So \"not significant, MDD 0.08\" "
+             "reads: these seeds would have found a true difference of 0.08 four times in five.", ""]
+    for tracker, reference in sweep.comparisons():
+        mine = [r for r in rows if (r.tracker, r.baseline) == (tracker, reference)]
+        levels = []
+        for r in mine:
+            key = (r.parameter, json.dumps(r.value))
+            if key not in levels:
+                levels.append(key)
+        lines += [f"`{tracker}` − `{reference}` (observed / MDD):", "",
+                  "| level | " + " | ".join(_LABEL[m] for _, m, _ in PAIRED) + " | n |",
+                  "|---|" + "---|" * (len(PAIRED) + 1)]
+        for param, vkey in levels:
+            cells, n = [], 0
+            for _, metric, _ in PAIRED:
+                r = next((x for x in mine if (x.parameter, json.dumps(x.value), x.metric) == (param, vkey, metric)),
+                         None)
+                if r is None or r.diff.n == 0:
+                    cells.append("–")
+                    continue
+                n = max(n, r.diff.n)
+                star = "*" if math.isfinite(r.p_holm) and r.p_holm <= ALPHA else ""
+                sd_zero = r.diff.sd_diff == 0.0
+                cells.append(f"{r.diff.mean_diff:+.3f}{star} / " + ("–" if sd_zero else _fmt_mdd(r.mdd)))
+            at = "all cells" if param == stats.NO_PARAMETER else f"{_param_tail(param)} = {_fmt_value(json.loads(vkey))}"
+            lines.append(f"| {at} | " + " | ".join(cells) + f" | {n} |")
+        lines.append("")
+    return lines
+
+
+def _occlusion_table(sweep: Sweep, records: list[dict], param: str) -> list[str]:
+    usable = [r for r in records if stats.has_result(r)]
+    values = _levels(sweep, usable, param) if param != stats.NO_PARAMETER else [""]
+    head = "| tracker | " + " | ".join(f"{param} = {_fmt_value(v)}" if param != stats.NO_PARAMETER else "all"
+                                       for v in values) + " |"
+    out = [head, "|---|" + "---|" * len(values)]
+    for tracker in sweep.trackers:
+        cells = []
+        for v in values:
+            rs = [r for r in _records_at(usable, param, v) if r["tracker"] == tracker]
+            flags = [stats.occluded(r) for r in rs]
+            measured = [r for r, f in zip(rs, flags) if f is not None]
+            if not measured:
+                cells.append("–")
+                continue
+            hidden = [r["summary"]["disturbances"]["hidden_fraction"] for r in measured]
+            low = [r["summary"]["disturbances"].get("min_visible_in_view") for r in measured]
+            low = [x for x in low if x is not None]
+            cells.append(f"{sum(1 for f in flags if f)}/{len(measured)} occluded, hidden {np.mean(hidden):.1%}"
+                         + (f", min visible {min(low):.2f}" if low else ""))
+        out.append(f"| `{tracker}` | " + " | ".join(cells) + " |")
+    return out + [""]
+
+
+def _unoccluded_lines(sweep: Sweep, records: list[dict], rows: list[stats.PairedRow],
+                      clear: list[stats.PairedRow], params: list[str]) -> list[str]:
+    """Occlusion as a covariate: how many runs had the target hidden, and the verdicts on the pairs that had none."""
+    threshold = _visible_threshold()
+    lines = ["## Occlusion: verdicts on unoccluded pairs", "",
+             f"**Rule.** A run is *occluded* when in any frame the target's box was in the image but less than "
+             f"{threshold:.0%} of it was visible (hidden behind a tree, a building or another car; the same threshold "
+             "below which frames are not scored). `results.csv` gives each run's `hidden_fraction` (such frames over "
+             "frames flown) and `min_visible_in_view`. The unoccluded verdicts keep only the pairs in which *neither* "
+             "run was occluded, as a second analysis beside the pooled one, with its own Holm families (rows with "
+             "`runs = unoccluded` in `paired.csv`). Occlusion is measured on each run's own flight, so a tracker "
+             "whose drift takes the camera behind a tree loses that pair: read the two analyses together.", ""]
+    if not any(stats.occluded(r) is not None for r in records):
+        return lines + ["Not measured in these records (they predate the occlusion covariate).", ""]
+    for param in params:
+        lines += _occlusion_table(sweep, records, param)
+    kept = [r for r in clear if r.diff.n > 0]
+    pooled = {(r.parameter, json.dumps(r.value), r.metric, r.tracker, r.baseline): r for r in rows}
+    sig = lambda r: math.isfinite(r.p_holm) and r.p_holm <= ALPHA  # noqa: E731
+    shown = [r for r in clear if sig(r) or sig(pooled[(r.parameter, json.dumps(r.value), r.metric, r.tracker,
+                                                        r.baseline)])]
+    n_all = sum(r.diff.n for r in rows if r.metric == "auc")
+    n_clear = sum(r.diff.n for r in clear if r.metric == "auc")
+    lines.append(f"Unoccluded pairs: {n_clear} of the {n_all} AUC pairs of the pooled analysis"
+                 + ("." if kept else "; none is left to compare."))
+    lines.append("")
+    if not shown:
+        lines += ["No difference is significant after Holm in either analysis.", ""]
+        return lines
+    lines += ["Every difference significant after Holm in either analysis (Holm p ≤ "
+              f"{ALPHA}; `*` marks which):", "",
+              "| metric | tracker | − reference | at | pooled: diff [95 % CI], p, n | unoccluded: diff [95 % CI], p, n |",
+              "|---|---|---|---|---|---|"]
+
+    def cell(r: stats.PairedRow) -> str:
+        if r.diff.n == 0:
+            return "no pairs"
+        return (f"{r.diff.mean_diff:+.3f}{'*' if sig(r) else ''} [{r.diff.ci_low:+.3f}, {r.diff.ci_high:+.3f}], "
+                f"{r.p_holm:.4f}, {r.diff.n}")
+
+    for r in shown:
+        p = pooled[(r.parameter, json.dumps(r.value), r.metric, r.tracker, r.baseline)]
+        at = "all cells" if r.parameter == stats.NO_PARAMETER else f"{r.parameter} = {_fmt_value(r.value)}"
+        lines.append(f"| {_LABEL[r.metric]} | `{r.tracker}` | `{r.baseline}` | {at} | {cell(p)} | {cell(r)} |")
+    return lines + [""]
+
+
+def _visible_threshold() -> float:
+    from sim.loop.record import VISIBLE_MIN
+
+    return VISIBLE_MIN

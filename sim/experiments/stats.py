@@ -4,8 +4,17 @@ A sweep runs every tracker in every cell with the same seeds, so a seed is a
 matched pair: tracker and baseline see the same town, trajectory, wind and
 vibration. The statistics here work on the per-pair differences
 ``d_i = metric(tracker, unit i) - metric(baseline, unit i)``, where a unit is
-one (parameter set, seed). A failed or missing run breaks its pair: the pair
-is dropped, and ``n`` says how many remain.
+one (parameter set, seed).
+
+A run has one of three outcomes (:func:`outcome`). A *completed* run flew its
+planned frames. A *crashed* run ended in ``SimulationDiverged`` (the vehicle
+hit the ground, or its physics blew up): that is the worst result a tracker
+can give, never a missing value, so its scores are counted over its *planned*
+frames, the frames after the crash out of frame with IoU 0 and centre error
+infinite (:func:`planned_value`), and the crash is an event at its time in the
+survival curves (:func:`survival_time`). Any other failure (an exception in
+the code, a missing asset) is an *error*: it has no result, its pair is
+dropped, ``n`` says how many remain, and the report lists it.
 
 Everything is deterministic: resampling draws come from ``sim.seeds.stream``
 with a name derived from what is being compared, so the same records give the
@@ -31,6 +40,124 @@ MAX_EXACT_PAIRS = 20  # enumerate all 2**n sign flips up to this many pairs ...
 PERMUTATION_RESAMPLES = 50_000  # ... else this many seeded Monte Carlo flips
 STATS_SEED = 0  # root seed of every resampling stream here
 _CHUNK = 1 << 16  # sign patterns evaluated per matrix product (memory bound: _CHUNK x n floats)
+
+
+# ---------------------------------------------------------------- run outcomes
+
+COMPLETED, CRASHED, ERROR = "completed", "crashed", "error"
+CRASH_ERROR_PREFIX = "SimulationDiverged"  # how the runner names a flight that ended in a crash or a physics blow-up
+PLANNED_METRICS = ("in_frame_ratio", "auc", "precision", "time_to_first_loss_s")  # what planned_value rescales
+
+
+def outcome(rec: dict) -> str:
+    """A sweep run record's outcome: :data:`COMPLETED`, :data:`CRASHED` or :data:`ERROR`.
+
+    Crashed: the record has a summary and its error starts with
+    ``SimulationDiverged``. Completed: a summary and no error. Anything else
+    (no summary, or another error such as an interruption) is an error.
+    """
+    summary, error = rec.get("summary"), rec.get("error")
+    if not summary:
+        return ERROR
+    if not error:
+        return COMPLETED
+    return CRASHED if str(error).startswith(CRASH_ERROR_PREFIX) else ERROR
+
+
+def has_result(rec: dict | None) -> bool:
+    """A completed or crashed run: one that enters the statistics."""
+    return rec is not None and outcome(rec) != ERROR
+
+
+def _number(v) -> float:
+    return float(v) if v is not None else math.nan
+
+
+def planned_value(rec: dict, metric: str) -> float:
+    """``metric`` of a run over its planned frames: a crash counts the frames it did not fly as failures.
+
+    Parameters
+    ----------
+    rec : dict
+        A run record with a summary (completed or crashed).
+    metric : str
+        One of :data:`PLANNED_METRICS`.
+
+    Returns
+    -------
+    float
+        For a completed run the summary's value (NaN where it has none, e.g.
+        AUC with no scored frame), except that time to first loss is
+        *restricted*: a run never lost counts its own length. For a crashed
+        run that flew ``n`` of ``N`` planned frames, with ``s`` scored frames:
+
+        - ``in_frame_ratio``: frames in frame over ``N``;
+        - ``precision``, ``auc``: the ``N - n`` frames after the crash count as
+          scored frames with centre error infinite and IoU 0, i.e. the score
+          times ``s / (s + N - n)`` (0 when nothing was scored);
+        - ``time_to_first_loss_s``: the first loss, else the crash time (the
+          crash ends the track).
+
+        NaN for a crashed run whose summary lacks ``tracking.scored_frames``
+        (records written before it existed) on precision and AUC.
+    """
+    s = rec["summary"]
+    crashed = outcome(rec) == CRASHED
+    flown = int(s.get("frames") or 0)
+    planned = max(int(s.get("frames_planned") or flown), flown)
+    missing = planned - flown if crashed else 0
+    if metric == "in_frame_ratio":
+        v = (s.get("closed_loop") or {}).get("in_frame_ratio")
+        if not missing:
+            return _number(v)
+        return (float(v or 0.0) * flown) / planned
+    if metric in ("precision", "auc"):
+        tracking = s.get("tracking") or {}
+        v = tracking.get(metric)
+        if not missing:
+            return _number(v)
+        scored = tracking.get("scored_frames")
+        if scored is None:
+            return math.nan
+        return float(v or 0.0) * scored / (scored + missing)
+    if metric == "time_to_first_loss_s":
+        loss = (s.get("closed_loop") or {}).get("time_to_first_loss_s")
+        return float(loss) if loss is not None else _number((s.get("runtime") or {}).get("sim_seconds"))
+    raise ValueError(f"planned_value: unknown metric {metric!r} (known: {', '.join(PLANNED_METRICS)})")
+
+
+def survival_time(rec: dict) -> tuple[float, bool] | None:
+    """(time, event) of a run for the Kaplan-Meier curves of the time to first loss, s.
+
+    The event is the first track loss; a crash before any loss is an event at
+    the crash time (the end of the flown frames). A completed run never lost
+    is censored at its end. None for an error (no result).
+    """
+    if not has_result(rec):
+        return None
+    s = rec["summary"]
+    end = _number((s.get("runtime") or {}).get("sim_seconds"))
+    loss = (s.get("closed_loop") or {}).get("time_to_first_loss_s")
+    if loss is not None:
+        return float(loss), True
+    if not math.isfinite(end):
+        return None
+    return end, outcome(rec) == CRASHED
+
+
+def occluded(rec: dict) -> bool | None:
+    """Whether the target was hidden behind something in any frame of the run (None when not measured).
+
+    Hidden: its box in the image but under the scoring threshold of visible
+    fraction (``disturbances.hidden_fraction`` > 0 in the summary).
+    """
+    hidden = ((rec.get("summary") or {}).get("disturbances") or {}).get("hidden_fraction")
+    return None if hidden is None else hidden > 0
+
+
+def both_unoccluded(a: dict, b: dict) -> bool:
+    """A pair of runs in which neither had a hidden frame (the pair filter of the unoccluded verdicts)."""
+    return occluded(a) is False and occluded(b) is False
 
 
 # ---------------------------------------------------------------- paired differences
@@ -224,6 +351,42 @@ def seeds_for_holm_floor(family_size: int, alpha: float = 0.05) -> int:
     return max(1, math.ceil(1 + math.log2(family_size / alpha) - 1e-12))
 
 
+def min_detectable_difference(sd: float, n: int, family_size: int, alpha: float = 0.05,
+                              power: float = 0.8) -> float:
+    """Smallest mean paired difference that ``n`` pairs resolve with probability ``power`` after Holm.
+
+    ``delta = (t_{n-1, 1 - alpha / (2 m)} + t_{n-1, power}) * sd / sqrt(n)``:
+    the paired t approximation of the power of a two-sided test at
+    ``alpha / m``, Holm's threshold for its first (smallest-p) test and so the
+    threshold a difference must pass in the worst case (Bonferroni bound).
+    The permutation test used here has about the power of the t test once it
+    can reach the threshold at all; below :func:`seeds_for_holm_floor` pairs
+    it cannot, and nothing is resolvable.
+
+    Parameters
+    ----------
+    sd : float
+        Standard deviation of the paired differences, metric units.
+    n : int
+        Pairs.
+    family_size : int
+        Tests in the Holm family (m).
+
+    Returns
+    -------
+    float
+        Metric units; ``inf`` when ``n`` is below the permutation floor, NaN
+        for fewer than 2 pairs or a non-finite ``sd``.
+    """
+    m = max(1, family_size)
+    if n < 2 or not math.isfinite(sd):
+        return math.nan
+    if n < seeds_for_holm_floor(m, alpha):
+        return math.inf
+    df = n - 1
+    return float((t_dist.ppf(1 - alpha / (2 * m), df) + t_dist.ppf(power, df)) * sd / math.sqrt(n))
+
+
 def pooled_sd(groups) -> float:
     """Pooled within-group standard deviation (ddof 1 per group) of a list of 1-D samples; NaN if no df."""
     ss, df = 0.0, 0
@@ -293,9 +456,11 @@ def kaplan_meier(durations, observed) -> KaplanMeier:
 
 # ---------------------------------------------------------------- the sweep's paired table
 
-PAIRED_COLUMNS = ("parameter", "value", "metric", "tracker", "baseline", "n", "mean_diff", "ci_low", "ci_high",
-                  "p_holm")
+PAIRED_COLUMNS = ("runs", "parameter", "value", "metric", "tracker", "baseline", "n", "mean_diff", "ci_low",
+                  "ci_high", "p_holm", "mdd")
 NO_PARAMETER = "(none)"  # the parameter column of a sweep with a single cell
+ALL_RUNS = "all"  # the runs column of the pooled analysis
+UNOCCLUDED = "unoccluded"  # ... and of the analysis restricted to pairs in which the target was never hidden
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -308,14 +473,16 @@ class PairedRow:
     tracker: str
     baseline: str
     diff: PairedDifference
-    dropped: int  # units where a run was missing or failed (or had no value)
+    dropped: int  # units where a run was missing, an error, had no value, or failed the pair filter
+    runs: str = ALL_RUNS  # which pairs: ALL_RUNS, or the name of the pair filter (UNOCCLUDED)
     p_holm: float = math.nan
+    mdd: float = math.nan  # smallest difference these pairs resolve at 80 % power after Holm, metric units
 
     def csv_row(self) -> dict:
         d = self.diff
-        return {"parameter": self.parameter, "value": self.value, "metric": self.metric, "tracker": self.tracker,
-                "baseline": self.baseline, "n": d.n, "mean_diff": d.mean_diff, "ci_low": d.ci_low,
-                "ci_high": d.ci_high, "p_holm": self.p_holm}
+        return {"runs": self.runs, "parameter": self.parameter, "value": self.value, "metric": self.metric,
+                "tracker": self.tracker, "baseline": self.baseline, "n": d.n, "mean_diff": d.mean_diff,
+                "ci_low": d.ci_low, "ci_high": d.ci_high, "p_holm": self.p_holm, "mdd": self.mdd}
 
 
 def _cell_key(params: dict) -> str:
@@ -327,13 +494,16 @@ def _stream_for(*labels) -> np.random.Generator:
     return stream(STATS_SEED, "paired", *(zlib.crc32(json.dumps(x, sort_keys=True).encode()) for x in labels))
 
 
-def paired_rows(records: list[dict], *, comparisons, swept, metrics, value_of) -> list[PairedRow]:
+def paired_rows(records: list[dict], *, comparisons, swept, metrics, value_of, pair_filter=None,
+                runs: str = ALL_RUNS, alpha: float = 0.05, power: float = 0.8) -> list[PairedRow]:
     """Pair each compared tracker with its reference per (parameter set, seed) and summarise per level.
 
     Parameters
     ----------
     records : list of dict
-        Sweep run records (``params``, ``tracker``, ``seed``, ``ok``, ``summary``).
+        Sweep run records (``params``, ``tracker``, ``seed``, ``summary``,
+        ``error``). Completed and crashed runs enter (see :func:`outcome`);
+        errors break their pair.
     comparisons : sequence of (str, str)
         (tracker, reference) pairs: every non-baseline tracker against the
         baseline, plus the sweep's extra contrasts.
@@ -343,7 +513,17 @@ def paired_rows(records: list[dict], *, comparisons, swept, metrics, value_of) -
     metrics : sequence of str
         Metric names passed to ``value_of``.
     value_of : callable(record, metric) -> float
-        The metric of an ok run (NaN when it has none: the pair is dropped).
+        The metric of a run with a result (NaN when it has none: the pair is
+        dropped), e.g. :func:`planned_value`.
+    pair_filter : callable(record, record) -> bool, optional
+        Keep only the pairs (tracker run, reference run) it accepts, e.g.
+        :func:`both_unoccluded`; the others count as dropped.
+    runs : str
+        The label of this selection in the ``runs`` column; a label other
+        than :data:`ALL_RUNS` also names the resampling streams, so the two
+        analyses do not share draws.
+    alpha, power : float
+        For the ``mdd`` column (:func:`min_detectable_difference`).
 
     Returns
     -------
@@ -379,22 +559,29 @@ def paired_rows(records: list[dict], *, comparisons, swept, metrics, value_of) -
                 for key in keys:
                     for seed in seeds:
                         a, b = by_unit.get((key, tracker, seed)), by_unit.get((key, reference, seed))
-                        va = value_of(a, metric) if a is not None and a.get("ok") else math.nan
-                        vb = value_of(b, metric) if b is not None and b.get("ok") else math.nan
+                        if not (has_result(a) and has_result(b)) or (pair_filter is not None
+                                                                      and not pair_filter(a, b)):
+                            dropped += 1
+                            continue
+                        va, vb = value_of(a, metric), value_of(b, metric)
                         if math.isfinite(va) and math.isfinite(vb):
                             diffs.append(va - vb)
                         else:
                             dropped += 1
-                rng = _stream_for(param, value, metric, tracker, reference)
+                labels = (param, value, metric, tracker, reference) + (() if runs == ALL_RUNS else (runs,))
                 rows.append(PairedRow(parameter=param, value=value, metric=metric, tracker=tracker,
-                                      baseline=reference, diff=paired_difference(diffs, rng), dropped=dropped))
+                                      baseline=reference, diff=paired_difference(diffs, _stream_for(*labels)),
+                                      dropped=dropped, runs=runs))
     families: dict[tuple[str, str, str], list[int]] = {}
     for i, r in enumerate(rows):
         families.setdefault((r.metric, r.tracker, r.baseline), []).append(i)
     for members in families.values():
         p_adj = holm([rows[i].diff.p_value for i in members])
+        m = sum(1 for i in members if rows[i].diff.n > 0)
         for i, p in zip(members, p_adj):
-            rows[i] = replace(rows[i], p_holm=float(p))
+            d = rows[i].diff
+            rows[i] = replace(rows[i], p_holm=float(p),
+                              mdd=min_detectable_difference(d.sd_diff, d.n, m, alpha, power) if d.n else math.nan)
     return rows
 
 

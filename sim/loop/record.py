@@ -73,6 +73,8 @@ class RunRecord:
         self._offset_n = self._standoff_n = 0
         self._max_tilt = 0.0
         self._min_visible = math.inf
+        self._hidden = 0  # frames with the target's box in the image but less than VISIBLE_MIN of it visible
+        self._min_visible_in_view = math.inf
         self._bearing: float | None = None
         self._bearing_lo = self._bearing_hi = 0.0
         self._split = {"render": 0.0, "truth": 0.0, "track": 0.0, "control": 0.0}
@@ -123,6 +125,9 @@ class RunRecord:
         self._max_tilt = max(self._max_tilt, math.degrees(math.acos(max(-1.0, min(1.0, float(row.uav_rot[2, 2]))))))
         if math.isfinite(row.visible):
             self._min_visible = min(self._min_visible, row.visible)
+            if truth_ok:  # occlusion, not the target leaving the image
+                self._min_visible_in_view = min(self._min_visible_in_view, row.visible)
+                self._hidden += row.visible < VISIBLE_MIN
         self._occluded += visible < 0.5
         if math.isfinite(row.brightness):
             self._bright += row.brightness
@@ -182,6 +187,7 @@ def summarise(rec: RunRecord) -> dict:
                     "mean_center_error_px": rec._ce_sum / rec._ce_n if rec._ce_n else math.inf}
     else:
         tracking = {"precision": None, "auc": None, "mean_center_error_px": None}
+    tracking["scored_frames"] = rec._scored  # frames the scores above are over (a sweep rescales crashed runs)
     dt = 1.0 / cfg.rates.camera_hz
     losses = [e for e in rec.events if e["kind"] == "lost"]
     sim_s = n * dt
@@ -222,6 +228,9 @@ def summarise(rec: RunRecord) -> dict:
             "jitter_dominant_hz": rec.jitter_hz,
             "min_visible_fraction": rec._min_visible if math.isfinite(rec._min_visible) else None,
             "occluded_fraction": rec._occluded / n if n else None,
+            # frames in view but under the scoring threshold: the target hidden by something, not out of the image
+            "hidden_fraction": rec._hidden / n if n else None,
+            "min_visible_in_view": rec._min_visible_in_view if math.isfinite(rec._min_visible_in_view) else None,
             "scale_ratio": _scale_ratio(rec._diag),
             "mean_brightness": rec._bright / rec._bright_n if rec._bright_n else None,
             "orbit_angle_deg": math.degrees(rec._bearing_hi - rec._bearing_lo) if n else None,

@@ -329,10 +329,13 @@ def test_report_marks_significant_gaps_survival_and_power_on_synthetic_records(t
     report = write_report(sweep, recs, tmp_path).read_text()
     with open(tmp_path / "paired.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
-    assert list(rows[0]) == ["parameter", "value", "metric", "tracker", "baseline", "n", "mean_diff", "ci_low",
-                             "ci_high", "p_holm"]
-    assert len(rows) == 4 * len(LEVELS) * 3  # metrics x levels x (2 non-baseline trackers + 1 contrast)
-    rows = [r for r in rows if r["baseline"] == "base"]
+    assert list(rows[0]) == ["runs", "parameter", "value", "metric", "tracker", "baseline", "n", "mean_diff",
+                             "ci_low", "ci_high", "p_holm", "mdd"]
+    # (pooled + unoccluded) x metrics x levels x (2 non-baseline trackers + 1 contrast)
+    assert len(rows) == 2 * 4 * len(LEVELS) * 3
+    # the synthetic records do not measure occlusion: no pair enters the unoccluded analysis
+    assert all(r["n"] == "0" for r in rows if r["runs"] == "unoccluded")
+    rows = [r for r in rows if r["baseline"] == "base" and r["runs"] == "all"]
     sig = {(r["metric"], r["tracker"], float(r["value"])) for r in rows if r["p_holm"] and float(r["p_holm"]) <= 0.05}
     # every seed better: exact p = 2/1024, Holm over the 3 levels of (AUC, good - base) keeps it below 0.05
     assert ("auc", "good", 600.0) in sig and not any(t == "same" for _, t, _ in sig)

@@ -91,7 +91,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
                 bar.set_postfix(done=done, failed=failed, remaining=remaining)
                 bar.refresh()
             run_sweep(sweep, out, workers=args.workers, ray_address=args.ray, progress=progress,
-                      retry_failed=args.retry_failed, stop=stop, check=False)
+                      retry_failed=args.retry_failed, tracking=args.tracking, stop=stop, check=False)
         records, _ = load_records(sweep, out)
         report = write_report(sweep, records, out) if records else None
     failed = sum(1 for r in records if r.get("outcome") == "error")
@@ -476,6 +476,9 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--seeds", type=int, metavar="N", help="use seeds 1..N instead of the file's (runs done are reused)")
     sweep.add_argument("--out", help="output folder (default sweeps/<name>)")
     sweep.add_argument("--retry-failed", action="store_true", help="run again the runs that failed before")
+    sweep.add_argument("--tracking", choices=("auto", "inline", "process"), default="auto",
+                       help="track in each worker (inline) or in a second process per run (process); auto: a second "
+                            "process only while two per worker fit in the cores (results are identical)")
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
     sweep.set_defaults(func=_cmd_sweep)
 

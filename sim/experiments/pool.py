@@ -9,13 +9,15 @@ resource tracker to report as leaked when the sweep is stopped).
 :class:`StopSignals` turns SIGINT and SIGTERM into a stop request. The pool
 then stops sending tasks, asks its workers to end (SIGTERM: the worker
 interrupts its run, which closes its tracker process and renderers), waits a
-grace period and SIGKILLs what is left. Workers start with SIGINT ignored, so
+grace period and SIGKILLs what is left. A worker told to end kills its own
+tracker process at once, so the run's clean-up is quick. Workers start with SIGINT ignored, so
 a Ctrl-C at the terminal, which reaches the whole process group, is handled
 once, by the sweep.
 """
 
 from __future__ import annotations
 
+import importlib
 import multiprocessing as mp
 import os
 import signal
@@ -97,11 +99,14 @@ class StopSignals:
         return signal.Signals(self.signum).name if self.signum is not None else ""
 
 
-def _worker_main(conn, sweep_pid: int, fn: Callable, kwargs: dict) -> None:
+def _worker_main(conn, sweep_pid: int, fn_path: str, kwargs: dict) -> None:
     """A worker: run each task received on ``conn`` with ``fn(task, **kwargs)`` and send its result back.
 
-    ``None`` ends the worker. SIGTERM interrupts the task at hand (its result
-    is not sent) and ends the worker; SIGINT is ignored (the sweep decides).
+    ``fn_path`` (``"module:function"``) is imported only after the worker is
+    bound to the sweep's life, so a sweep killed while its workers import
+    their heavy modules still takes them along. ``None`` ends the worker.
+    SIGTERM interrupts the task at hand (its result is not sent) and ends the
+    worker; SIGINT is ignored (the sweep decides).
     """
     from sim.lifecycle import die_with_parent
 
@@ -113,9 +118,19 @@ def _worker_main(conn, sweep_pid: int, fn: Callable, kwargs: dict) -> None:
         nonlocal stopping
         if not stopping:
             stopping = True
+            # A tracker process has nothing to save, and asked politely it could still be warming up: end it
+            # now, so the run's own clean-up (which unlinks its shared memory) does not wait for it.
+            for child in mp.active_children():
+                child.kill()
             raise KeyboardInterrupt
 
     signal.signal(signal.SIGTERM, on_term)
+    try:
+        module, name = fn_path.split(":")
+        fn = getattr(importlib.import_module(module), name)
+    except KeyboardInterrupt:
+        conn.close()
+        return
     try:
         import cv2
 
@@ -165,8 +180,8 @@ class WorkerPool:
     ----------
     workers : int
         Worker processes.
-    fn : callable
-        A module-level function (it is pickled by reference).
+    fn : str
+        ``"module:function"``, imported by each worker.
     kwargs : dict
         Extra keyword arguments of every call.
     single_thread : bool
@@ -175,7 +190,7 @@ class WorkerPool:
     """
 
     workers: int
-    fn: Callable
+    fn: str
     kwargs: dict = field(default_factory=dict)
     single_thread: bool = True
 

@@ -480,7 +480,7 @@ def _run(sweep: Sweep, out: Path, workers: int, ray_address: str | None, progres
                     stop.interruptible = False
                 finish(rec)
         else:
-            pool = WorkerPool(workers, execute, {"tracker_process": in_process_tracker})
+            pool = WorkerPool(workers, f"{__name__}:execute", {"tracker_process": in_process_tracker})
             pool.run(pending, on_result=lambda spec, rec: finish(rec),
                      on_death=lambda spec, why: finish(_died(spec, why)), stop=stop)
     finally:

@@ -185,3 +185,127 @@ def test_paired_rows_pair_by_seed_drop_broken_pairs_and_holm_within_metric_and_c
     again = stats.paired_rows(list(reversed(recs)), comparisons=[("a", "base")], swept=("p",),
                               metrics=("auc",), value_of=lambda r, m: float(r["summary"]["tracking"][m]))
     assert [r.csv_row() for r in again] == [r.csv_row() for r in rows]  # order of records does not matter
+
+
+# ---------------------------------------------------------------- crashes are the worst outcome, not missing values
+
+
+def _run(tracker, seed, *, frames=300, planned=300, in_frame=1.0, auc=0.8, precision=0.9, scored=None, loss=None,
+         error=None, summary=True, hidden=0.0, level=0.0):
+    """A sweep run record as ``execute`` writes it, at 30 fps."""
+    rec = {"tracker": tracker, "seed": seed, "params": {"p": level}, "error": error, "ok": error is None and summary}
+    if summary:
+        rec["summary"] = {"frames": frames, "frames_planned": planned,
+                          "tracking": {"auc": auc, "precision": precision,
+                                       "scored_frames": frames if scored is None else scored},
+                          "closed_loop": {"in_frame_ratio": in_frame, "time_to_first_loss_s": loss},
+                          "disturbances": {"hidden_fraction": hidden},
+                          "runtime": {"sim_seconds": frames / 30}}
+    return rec
+
+
+def test_outcome_tells_a_crash_from_an_error():
+    assert stats.outcome(_run("a", 1)) == stats.COMPLETED
+    assert stats.outcome(_run("a", 1, frames=90, error="SimulationDiverged: crash into the ground at t=3.000")) \
+        == stats.CRASHED
+    assert stats.outcome(_run("a", 1, summary=False, error="AssetError: NanoTrack weights not found")) == stats.ERROR
+    assert stats.outcome(_run("a", 1, frames=40, error="interrupted")) == stats.ERROR  # not a result either
+    assert not stats.has_result(None) and stats.has_result(_run("a", 1, frames=9, error="SimulationDiverged: NaN"))
+
+
+def test_a_crash_counts_over_its_planned_frames_with_iou_0_and_infinite_centre_error():
+    # 90 of 300 frames flown, all in frame; 80 of them scored with AUC 0.8 and precision 0.9
+    crash = _run("a", 1, frames=90, auc=0.8, precision=0.9, scored=80, error="SimulationDiverged: crash at t=3.000")
+    assert stats.planned_value(crash, "in_frame_ratio") == pytest.approx(90 / 300)
+    # the 210 frames after the crash are scored frames with IoU 0 (no success) and infinite centre error (no hit)
+    assert stats.planned_value(crash, "auc") == pytest.approx(0.8 * 80 / (80 + 210))
+    assert stats.planned_value(crash, "precision") == pytest.approx(0.9 * 80 / (80 + 210))
+    assert stats.planned_value(crash, "time_to_first_loss_s") == pytest.approx(3.0)  # the crash ends the track
+    lost_first = _run("a", 1, frames=90, loss=1.5, error="SimulationDiverged: crash at t=3.000")
+    assert stats.planned_value(lost_first, "time_to_first_loss_s") == 1.5
+    nothing_scored = _run("a", 1, frames=3, auc=None, precision=None, scored=0, error="SimulationDiverged: NaN")
+    assert stats.planned_value(nothing_scored, "auc") == 0.0 and stats.planned_value(nothing_scored, "precision") == 0.0
+    # a completed run keeps its values; never lost: its length is the (restricted) time to first loss
+    done = _run("a", 1, auc=0.7, precision=0.95, in_frame=0.9)
+    assert [stats.planned_value(done, m) for m in stats.PLANNED_METRICS] == [0.9, 0.7, 0.95, 10.0]
+    assert math.isnan(stats.planned_value(_run("a", 1, auc=None, scored=0), "auc"))  # no scored frame: no value
+    with pytest.raises(ValueError, match="unknown metric"):
+        stats.planned_value(done, "fps")
+
+
+def test_a_crash_is_an_event_at_its_time_in_the_survival_curves():
+    runs = [_run("a", 1, frames=60, error="SimulationDiverged: crash at t=2.000"),  # crash, no loss: event at 2 s
+            _run("a", 2, loss=4.0),  # lost at 4 s
+            _run("a", 3),  # never lost: censored at 10 s
+            _run("a", 4, frames=150, loss=1.0, error="SimulationDiverged: crash at t=5.000"),  # lost, then crashed
+            _run("a", 5, summary=False, error="RuntimeError: a bug")]  # an error: no result
+    pairs = [stats.survival_time(r) for r in runs]
+    assert pairs == [(2.0, True), (4.0, True), (10.0, False), (1.0, True), None]
+    km = stats.kaplan_meier(*zip(*[p for p in pairs if p is not None]))
+    np.testing.assert_allclose(km.survival, [3 / 4, 2 / 4, 1 / 4])  # 1, 2, 4 s: three events, none censored early
+    assert km.median == 2.0  # with the crash censored it would be 4.0
+
+
+def test_a_tracker_that_crashes_keeps_its_worst_pairs_in_the_comparison():
+    recs = []
+    for seed in range(1, 11):
+        recs.append(_run("base", seed, auc=0.6))
+        # "crashy" tracks better while it flies, but crashes on half the seeds after 30 of 300 frames
+        crash = seed % 2 == 0
+        recs.append(_run("crashy", seed, auc=0.7, frames=30 if crash else 300,
+                         error="SimulationDiverged: crash at t=1.000" if crash else None))
+    rows = stats.paired_rows(recs, comparisons=[("crashy", "base")], swept=(), metrics=("auc", "in_frame_ratio"),
+                             value_of=stats.planned_value)
+    auc, inf = rows
+    assert auc.diff.n == 10 and auc.dropped == 0  # no pair is dropped for a crash
+    assert auc.diff.mean_diff == pytest.approx(0.5 * (0.7 - 0.6) + 0.5 * (0.7 * 30 / 300 - 0.6))
+    assert auc.diff.mean_diff < 0 < 0.7 - 0.6  # dropping the crashes would have made it look better
+    assert inf.diff.mean_diff == pytest.approx(0.5 * (30 / 300 - 1.0))
+    # an error (no result) still breaks its pair
+    recs[3] = _run("crashy", 2, summary=False, error="AssetError: weights missing")
+    auc = stats.paired_rows(recs, comparisons=[("crashy", "base")], swept=(), metrics=("auc",),
+                            value_of=stats.planned_value)[0]
+    assert auc.diff.n == 9 and auc.dropped == 1
+
+
+def test_unoccluded_pairs_keep_only_pairs_where_neither_run_had_the_target_hidden():
+    recs = []
+    for seed in range(1, 9):
+        hidden = 0.2 if seed <= 3 else 0.0  # seeds 1-3 take the camera behind a canopy, whoever tracks
+        recs.append(_run("base", seed, auc=0.5, hidden=hidden))
+        recs.append(_run("a", seed, auc=0.5 + (0.3 if hidden else 0.01 * seed), hidden=hidden if seed != 8 else 0.05))
+    recs.append(_run("a", 9, auc=0.9, hidden=None))  # not measured: never unoccluded
+    recs.append(_run("base", 9, auc=0.5, hidden=0.0))
+    pooled, clear = (stats.paired_rows(recs, comparisons=[("a", "base")], swept=(), metrics=("auc",),
+                                       value_of=stats.planned_value, **kw)[0]
+                     for kw in ({}, {"pair_filter": stats.both_unoccluded, "runs": stats.UNOCCLUDED}))
+    assert pooled.diff.n == 9 and clear.diff.n == 4 and clear.dropped == 5  # seeds 4-7
+    assert clear.diff.mean_diff == pytest.approx(0.01 * 5.5) and clear.runs == "unoccluded"
+    assert stats.occluded(_run("a", 1, hidden=0.0)) is False and stats.occluded(_run("a", 1, hidden=None)) is None
+
+
+# ---------------------------------------------------------------- what the seeds can resolve
+
+
+def test_min_detectable_difference_has_the_stated_power_after_holm():
+    sd, n, m, alpha = 0.1, 20, 5, 0.05
+    mdd = stats.min_detectable_difference(sd, n, m, alpha, 0.8)
+    # exact power of the two-sided paired t test at alpha/m with true difference mdd: noncentral t
+    crit = sps.t.ppf(1 - alpha / (2 * m), n - 1)
+    nc = mdd * math.sqrt(n) / sd
+    power = sps.nct.sf(crit, n - 1, nc) + sps.nct.cdf(-crit, n - 1, nc)
+    assert 0.79 <= power <= 0.82
+    assert stats.min_detectable_difference(sd, 4 * n, m) < mdd / 1.9  # about 1/sqrt(n)
+    assert stats.min_detectable_difference(sd, 7, 5) == math.inf  # 5 * 2^(1-7) > 0.05: nothing can be significant
+    assert math.isnan(stats.min_detectable_difference(sd, 1, 5))
+    assert math.isfinite(stats.min_detectable_difference(sd, 8, 5))
+
+
+def test_paired_rows_give_the_mdd_of_their_holm_family():
+    recs = [_run(t, seed, auc=0.5 + (0.02 * ((-1) ** seed) if t == "a" else 0.0), level=level)
+            for level in (0.0, 1.0, 2.0) for seed in range(1, 13) for t in ("a", "base")]
+    rows = stats.paired_rows(recs, comparisons=[("a", "base")], swept=("p",), metrics=("auc",),
+                             value_of=stats.planned_value)
+    for r in rows:
+        assert r.mdd == pytest.approx(stats.min_detectable_difference(r.diff.sd_diff, 12, 3))
+        assert r.csv_row()["mdd"] == r.mdd and abs(r.diff.mean_diff) < r.mdd  # not resolvable: and it says how far

@@ -246,34 +246,126 @@ def _alive(pid: int) -> bool:
     return state not in ("Z", "X")  # a zombie has exited; only its reaping is pending
 
 
+TINY = '"environment.texture_px" = 256\n"camera.width" = 160\n"camera.height" = 120\n'
+
+
+def _mixed_sweep_file(tmp_path, tracker="oracle", seeds="[1, 2, 3]", long_s=60.0) -> Path:
+    """Short (1 s) and long runs in turn: a run file appears while the other worker is still in a long run."""
+    p = tmp_path / "mixed.toml"
+    p.write_text(f'name = "mixed"\nbase_scene = "chase_car"\ntrackers = ["{tracker}"]\nseeds = {seeds}\n'
+                 f'[[list]]\n"duration_s" = 1.0\n{TINY}[[list]]\n"duration_s" = {long_s}\n{TINY}')
+    return p
+
+
+def _wait_for_run_files(runs: Path, n: int, proc, timeout_s: float = 240.0) -> int:
+    """Block until ``runs`` holds ``n`` run records (observable progress, not a guessed sleep)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        found = len(list(runs.glob("*.json"))) if runs.is_dir() else 0
+        if found >= n:
+            return found
+        assert proc.poll() is None, f"the sweep exited ({proc.returncode}) before {n} runs were done"
+        time.sleep(0.05)
+    raise AssertionError(f"no {n} run records in {runs} within {timeout_s:g} s")
+
+
+def _workers_of(pid: int) -> set[int]:
+    return {c for c in _children(pid) if b"spawn_main" in Path(f"/proc/{c}/cmdline").read_bytes()}
+
+
+def _session_members(sid: int) -> list[int]:
+    """Live processes of session ``sid`` (the sweep was started as a session leader): workers, trackers, helpers."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[3]) == sid and fields[0] not in ("Z", "X"):
+            found.append(int(stat.parent.name))
+    return found
+
+
 @pytest.mark.rendering
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc to find the pool workers")
-@pytest.mark.parametrize("delay_s", [0.0, 3.0], ids=["while-workers-start", "mid-run"])
-def test_sigkilled_sweep_leaves_no_pool_worker_alive(tmp_path, delay_s):
-    sweep = _sweep_file(tmp_path, duration=60.0, noise="[0.0, 2.0]")  # runs far longer than the test waits
-    cmd = [sys.executable, "-m", "sim.cli", "sweep", str(sweep), "--out", str(tmp_path / "out"), "--workers", "2",
-           "--quiet"]
+@pytest.mark.parametrize("moment", ["while-workers-start", "mid-run"])
+def test_sigkilled_sweep_leaves_no_pool_worker_alive(tmp_path, moment):
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "sim.cli", "sweep", str(_mixed_sweep_file(tmp_path)), "--out", str(out),
+           "--workers", "2", "--quiet"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=REPO)
     try:
         workers: set[int] = set()
-        deadline = time.time() + 120
-        while time.time() < deadline and len(workers) < 2:
-            workers = {c for c in _children(proc.pid)
-                       if b"spawn_main" in Path(f"/proc/{c}/cmdline").read_bytes()} if proc.poll() is None else set()
-            time.sleep(0.2)
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and len(workers) < 2 and proc.poll() is None:
+            workers = _workers_of(proc.pid)
+            time.sleep(0.05)
         assert len(workers) == 2, "the sweep did not start two pool workers"
-        time.sleep(delay_s)  # 0: the workers are still importing, before their initializer ran; 3: in their runs
+        if moment == "mid-run":  # a short run finished: one worker is in a long run, the other starts its next
+            _wait_for_run_files(out / "runs", 1, proc)
+        # while-workers-start: the workers are still importing, before they bound themselves to the sweep
         everyone = workers | _children(proc.pid)
     finally:
         proc.send_signal(signal.SIGKILL)
         proc.wait()
-    deadline = time.time() + 5.0
-    while time.time() < deadline and any(_alive(c) for c in everyone):
-        time.sleep(0.1)
+    deadline = time.monotonic() + 5.0
+    while time.monotonic() < deadline and any(_alive(c) for c in everyone):
+        time.sleep(0.05)
     survivors = [c for c in everyone if _alive(c)]
     for c in survivors:  # do not leak them into the rest of the session
         os.kill(c, signal.SIGKILL)
     assert not survivors, f"processes of the killed sweep still alive after 5 s: {survivors}"
+
+
+@pytest.mark.rendering
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="reads /proc for the sweep's processes")
+@pytest.mark.parametrize("signum, to_group, tracker, tracking", [
+    (signal.SIGTERM, False, "mil", "process"),  # kill PID: workers with a tracker process each
+    (signal.SIGINT, True, "oracle", "auto"),  # Ctrl-C at the terminal: the whole process group
+], ids=["sigterm-to-sweep", "sigint-to-group"])
+def test_signalled_pool_sweep_stops_keeping_its_finished_runs(tmp_path, signum, to_group, tracker, tracking):
+    out = tmp_path / "out"
+    shm_before = set(os.listdir("/dev/shm"))
+    cmd = [sys.executable, "-m", "sim.cli", "sweep", str(_mixed_sweep_file(tmp_path, tracker=tracker)), "--out",
+           str(out), "--workers", "2", "--quiet", "--tracking", tracking]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, cwd=REPO, start_new_session=True,
+                            text=True)
+    try:
+        _wait_for_run_files(out / "runs", 1, proc)  # a run is done, the long one runs, four are queued
+        workers = _workers_of(proc.pid)
+        if to_group:
+            os.killpg(proc.pid, signum)
+        else:
+            proc.send_signal(signum)
+        sent = time.monotonic()
+        stdout, stderr = proc.communicate(timeout=60)
+        took = time.monotonic() - sent
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    left = {pid: Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ")[:200]
+            for pid in _session_members(proc.pid)}
+    for pid in left:
+        os.kill(pid, signal.SIGKILL)
+    assert proc.returncode == 128 + signum, stderr
+    assert took < 15.0, f"the sweep took {took:.1f} s to stop"
+    assert not left, f"processes of the stopped sweep still alive: {left}"
+    assert "leaked" not in stderr and "Traceback" not in stderr, stderr
+    assert f"stopped by {signal.Signals(signum).name}" in stderr and stderr.strip().count("\n") == 0, stderr
+    kept = sorted(p.stem for p in (out / "runs").glob("*.json"))
+    assert 1 <= len(kept) < 6  # the long runs were ended, the queue dropped
+    with open(out / "results.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert sorted(r["run_id"] for r in rows) == kept and all(r["outcome"] == "completed" for r in rows)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["sessions"][-1]["stopped_by"] == signal.Signals(signum).name
+    assert summary["runs_ok"] == len(kept) and summary["runs_missing"] == 6 - len(kept)
+    assert "of the 6 planned runs are not done" in (out / "report.md").read_text()
+    # the tracker processes' frame rings are named uavtrack-<pid of the worker that made them>-...
+    ours = {n for n in set(os.listdir("/dev/shm")) - shm_before
+            if n.startswith("uavtrack-") and n.split("-")[1].isdigit() and int(n.split("-")[1]) in workers}
+    assert not ours, f"shared memory left behind: {ours}"
 
 
 # ---------------------------------------------------------------- the report on synthetic records
@@ -402,3 +494,237 @@ def test_a_key_fixed_across_the_sweep_is_not_a_level_of_the_paired_analysis():
                swept=("camera.width", "d.imb"),
                param_sets=((("camera.width", 160), ("d.imb", 0.0)), (("camera.width", 160), ("d.imb", 1.0))))
     assert analysed_parameters(sw) == ("d.imb",)
+
+
+# ---------------------------------------------------------------- hostile sweep files (issue 17 item 12)
+
+
+def test_a_grid_or_list_over_seed_is_refused_seeds_belong_in_seeds(tmp_path):
+    p = tmp_path / "s.toml"
+    p.write_text(SWEEP.format(duration=1.0, noise="[0.0]") + "seed = [1, 2, 3]\n")
+    with pytest.raises(SceneError, match=r"s\.toml: grid\.seed: the seed is not a swept parameter; list the seeds "
+                                         r"in 'seeds'"):
+        load_sweep(p)
+    p.write_text(SWEEP.format(duration=1.0, noise="[0.0]") + '[[list]]\n"environment.texture_px" = 512\nseed = 4\n')
+    with pytest.raises(SceneError, match=r"s\.toml: list\[0\]\.seed: the seed is not a swept parameter"):
+        load_sweep(p)
+
+
+def test_duplicate_parameter_sets_are_refused_in_one_line(tmp_path):
+    base = SWEEP.format(duration=1.0, noise="[0.0]").split("[grid]")[0]
+    entry = '[[list]]\n"disturbances.sensor_noise_std" = 2.0\n'
+    p = tmp_path / "d.toml"
+    for text, why in ((base + entry + entry, r"list\[1\]: the same scene as list\[0\]"),
+                      # 2 and 2.0 are the same scene, though not the same text
+                      (base + entry + entry.replace("2.0", "2"), r"list\[1\]: the same scene as list\[0\]"),
+                      (SWEEP.format(duration=1.0, noise="[0.0, 2.0]") + entry + '"environment.texture_px" = 256\n',
+                       r"list\[0\]: the same scene as grid \{'disturbances.sensor_noise_std': 2.0")):
+        p.write_text(text)
+        with pytest.raises(SceneError, match=r"d\.toml: " + why) as exc:
+            load_sweep(p)
+        assert "\n" not in str(exc.value) and "every parameter set must differ" in str(exc.value)
+    p.write_text(base + entry + entry.replace("2.0", "3.0"))
+    assert len(load_sweep(p).param_sets) == 2
+
+
+def test_a_sweep_duration_is_capped_as_run_caps_it(tmp_path):
+    p = tmp_path / "long.toml"
+    p.write_text(SWEEP.format(duration="1e9", noise="[0.0]"))
+    with pytest.raises(SceneError, match=r"long\.toml: duration_s: .*at most 3600 \(as for 'uavtrack run'\), "
+                                         r"got 1000000000\.0"):
+        load_sweep(p)
+    p.write_text(SWEEP.format(duration="3600.0", noise="[0.0]"))
+    assert load_sweep(p).duration_s == 3600.0
+
+
+@pytest.mark.parametrize("encoding", ["latin-1", "utf-16"])
+def test_a_sweep_file_that_is_not_utf8_gets_one_line_and_exit_2(tmp_path, encoding):
+    p = tmp_path / "enc.toml"
+    p.write_bytes(SWEEP.format(duration=1.0, noise="[0.0]").replace('"tiny"', '"vibração"').encode(encoding))
+    with pytest.raises(SceneError, match=r"enc\.toml: not UTF-8 text .*TOML files are UTF-8") as exc:
+        load_sweep(p)
+    assert "\n" not in str(exc.value)
+    if encoding == "latin-1":  # the CLI's one line and exit 2 (the same path for every SceneError)
+        res = subprocess.run([sys.executable, "-m", "sim.cli", "sweep", str(p), "--out", str(tmp_path / "o")],
+                             capture_output=True, text=True, timeout=120, cwd=REPO)
+        assert res.returncode == 2 and res.stderr.count("\n") == 1 and "not UTF-8" in res.stderr, res.stderr
+        assert not (tmp_path / "o").exists()
+    p.write_bytes(b"\xef\xbb\xbf" + SWEEP.format(duration=1.0, noise="[0.0]").encode())  # UTF-8 with a BOM is fine
+    assert load_sweep(p).name == "tiny"
+
+
+def test_a_sweep_with_a_tracker_that_cannot_be_built_refuses_to_start(tmp_path):
+    p = tmp_path / "nt.toml"
+    p.write_text(SWEEP.format(duration=1.0, noise="[0.0]").replace('["oracle"]', '["oracle", "nanotrack"]'))
+    empty = tmp_path / "no_weights"
+    empty.mkdir()
+    env = {**os.environ, "UAVTRACK_NANOTRACK": str(empty)}
+    res = subprocess.run([sys.executable, "-m", "sim.cli", "sweep", str(p), "--out", str(tmp_path / "o")],
+                         capture_output=True, text=True, timeout=120, cwd=REPO, env=env)
+    assert res.returncode == 2 and res.stderr.count("\n") == 1, res.stderr
+    assert "tracker 'nanotrack' cannot be built, so the sweep did not start" in res.stderr
+    assert "uavtrack assets fetch nanotrack" in res.stderr and "UAVTRACK_NANOTRACK" in res.stderr  # the fix
+    assert not (tmp_path / "o").exists()  # nothing recorded
+
+
+# ---------------------------------------------------------------- resume, provenance and rebuild, without simulating
+
+
+def _fake_execute(spec, tracker_process=True):
+    """A run record as execute writes it, made up from the spec (no simulation): AUC depends on tracker and seed."""
+    from sim.experiments import stats
+
+    auc = 0.5 + 0.01 * spec.seed + (0.1 if spec.tracker == "srdcf" else 0.0)
+    rec = {"run_id": spec.run_id, "base_scene": spec.base_scene, "params": dict(spec.params), "tracker": spec.tracker,
+           "seed": spec.seed, "duration_s": spec.duration_s, "ok": True, "error": None,
+           "summary": {"frames": 30, "frames_planned": 30,
+                       "tracking": {"auc": auc, "precision": auc, "scored_frames": 30},
+                       "closed_loop": {"in_frame_ratio": 1.0, "time_to_first_loss_s": None, "track_losses": 0},
+                       "disturbances": {"hidden_fraction": 0.0, "min_visible_in_view": 1.0},
+                       "runtime": {"sim_seconds": 1.0}},
+           "timing": {"wall_seconds": 2.0, "split_seconds": {k: 0.4 for k in ("render", "truth", "track", "control",
+                                                                              "physics")}}}
+    rec["outcome"] = stats.outcome(rec)
+    return rec
+
+
+@pytest.fixture
+def fake_runs(monkeypatch):
+    import sim.experiments.sweep as sweep_module
+
+    calls = []
+
+    def fake(spec, tracker_process=True):
+        calls.append(spec.run_id)
+        return _fake_execute(spec, tracker_process)
+
+    monkeypatch.setattr(sweep_module, "execute", fake)
+    return calls
+
+
+def _two_tracker_sweep(tmp_path) -> Sweep:
+    p = tmp_path / "two.toml"
+    p.write_text(SWEEP.format(duration=1.0, noise="[0.0, 2.0]").replace('["oracle"]', '["oracle", "srdcf"]'))
+    return load_sweep(p)
+
+
+def test_a_truncated_run_record_is_run_again_with_a_warning(tmp_path, fake_runs):
+    sw = _two_tracker_sweep(tmp_path)
+    out = tmp_path / "out"
+    run_sweep(sw, out, check=False)
+    assert len(fake_runs) == 8
+    victim = sw.runs()[3]
+    path = out / "runs" / f"{victim.run_id}.json"
+    text = path.read_text()
+    path.write_text(text[: len(text) // 2])  # a torn write, e.g. a full disk
+    other = out / "runs" / f"{sw.runs()[5].run_id}.json"
+    other.write_text(json.dumps({"run_id": "0123456789abcdef"}))  # someone else's record under this name
+    fake_runs.clear()
+    from sim.experiments.pool import SweepWarning
+
+    with pytest.warns(SweepWarning) as caught:
+        records = run_sweep(sw, out, check=False)
+    assert sorted(fake_runs) == sorted([victim.run_id, sw.runs()[5].run_id])  # only those two ran again
+    messages = [str(w.message) for w in caught]
+    assert f"{path}: unreadable run record (truncated or not JSON); the run is treated as not done" in messages
+    assert f"{other}: not the record of run {sw.runs()[5].run_id}; the run is treated as not done" in messages
+    assert len(records) == 8 and json.loads(path.read_text())["run_id"] == victim.run_id
+
+
+def test_runs_go_out_seed_by_seed_so_a_partial_study_holds_whole_pairs(tmp_path, fake_runs):
+    sw = _two_tracker_sweep(tmp_path)
+    run_sweep(sw, tmp_path / "out", check=False)
+    order = {r.run_id: (r.seed, r.params, r.tracker) for r in sw.runs()}
+    seeds = [order[i][0] for i in fake_runs]
+    assert seeds == sorted(seeds) == [1, 1, 1, 1, 2, 2, 2, 2]
+    fake_runs.clear()
+    run_sweep(sw.with_seeds(3), tmp_path / "out", check=False)  # --seeds 3: only seed 3 is new
+    assert len(fake_runs) == 4 and {order.get(i) for i in fake_runs} == {None}
+
+
+def test_summary_records_the_sweep_the_commit_and_whether_the_tree_was_clean(tmp_path, fake_runs):
+    sw = _two_tracker_sweep(tmp_path)
+    run_sweep(sw, tmp_path / "out", check=False)
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    head = subprocess.run(["git", "-C", str(REPO), "rev-parse", "HEAD"], capture_output=True, text=True)
+    if head.returncode != 0:
+        assert summary["commit"] is None and summary["clean"] is None  # not a git checkout: said so, not guessed
+    else:
+        dirty = subprocess.run(["git", "-C", str(REPO), "status", "--porcelain"], capture_output=True, text=True)
+        assert summary["commit"] == head.stdout.strip() and summary["commits"] == [summary["commit"]]
+        assert summary["clean"] is (dirty.stdout.strip() == "") and summary["mixed_code"] is (not summary["clean"])
+    session = summary["sessions"][-1]
+    assert session["code"]["commit"] == summary["commit"] and session["stopped_by"] is None
+    assert Sweep.from_dict(summary["sweep"]) == sw
+    assert [s.run_id for s in Sweep.from_dict(summary["sweep"]).runs()] == [s.run_id for s in sw.runs()]
+
+
+def test_report_rebuilds_every_table_and_figure_from_the_runs_alone(tmp_path, fake_runs):
+    sw = _two_tracker_sweep(tmp_path)
+    out = tmp_path / "out"
+    write_report(sw, run_sweep(sw, out, check=False), out)
+    names = ("results.csv", "paired.csv", "survival.csv", "report.md", "difference_disturbances_sensor_noise_std.png",
+             "robustness_disturbances_sensor_noise_std.png", "survival_disturbances_sensor_noise_std.png")
+    first = {n: (out / n).read_bytes() for n in names}
+    for n in names:
+        (out / n).unlink()
+    fake_runs.clear()
+    res = subprocess.run([sys.executable, "-m", "sim.cli", "report", str(out)], capture_output=True, text=True,
+                         timeout=300, cwd=REPO)
+    assert res.returncode == 0, res.stderr
+    assert "from 8 of 8 runs" in res.stdout
+    for n in names[:4]:
+        assert (out / n).read_bytes() == first[n], n  # the same tables, byte for byte
+    for n in names[4:]:
+        assert (out / n).stat().st_size > 10_000
+    assert not fake_runs  # nothing ran
+    from sim.experiments.report import rebuild
+
+    (out / "summary.json").unlink()
+    with pytest.raises(SceneError, match=r"summary\.json: missing, unreadable or without the sweep's definition; "
+                                         r"pass --sweep FILE"):
+        rebuild(out)
+    assert rebuild(out, tmp_path / "two.toml")[1:] == (8, 8)  # the definition from the sweep file instead
+    with pytest.raises(SceneError, match="no sweep here"):
+        rebuild(tmp_path / "nothing")
+
+
+def test_tracking_is_inline_once_the_workers_fill_the_cores(monkeypatch):
+    import sim.experiments.sweep as sweep_module
+
+    monkeypatch.setattr(sweep_module, "usable_cores", lambda: 2)
+    assert sweep_module.choose_tracking("auto", 1, ray=False) is True  # one worker, a spare core: pipeline
+    assert sweep_module.choose_tracking("auto", 2, ray=False) is False  # two workers fill two cores
+    assert sweep_module.choose_tracking("auto", 1, ray=True) is False  # Ray tasks reserve one CPU each
+    monkeypatch.setattr(sweep_module, "usable_cores", lambda: 16)
+    assert sweep_module.choose_tracking("auto", 8, ray=False) is True
+    assert sweep_module.choose_tracking("auto", 9, ray=False) is False
+    assert sweep_module.choose_tracking("process", 9, ray=False) is True
+    assert sweep_module.choose_tracking("inline", 1, ray=False) is False
+    with pytest.raises(ValueError, match="tracking"):
+        sweep_module.choose_tracking("threads", 1, ray=False)
+
+
+@pytest.mark.rendering
+def test_a_crashed_run_is_recorded_as_a_crash_with_its_summary(tmp_path, monkeypatch):
+    import sim.world.model
+    from sim.experiments import stats
+    from sim.experiments.sweep import execute
+
+    real_step = sim.world.model.World.step
+    calls = {"n": 0}
+
+    def crashing_step(self, *args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] > 4 * 12:  # 12 frames of 4 control steps
+            raise sim.world.model.SimulationDiverged(f"crash into the ground at t={self.data.time:.3f}")
+        return real_step(self, *args, **kwargs)
+
+    monkeypatch.setattr(sim.world.model.World, "step", crashing_step)
+    sw = load_sweep(_sweep_file(tmp_path, duration=1.0))
+    rec = execute(sw.runs()[0], tracker_process=False)
+    assert rec["outcome"] == "crashed" and not rec["ok"] and rec["error"].startswith("SimulationDiverged: crash")
+    s = rec["summary"]
+    assert s["frames"] < s["frames_planned"] == 30 and s["tracking"]["scored_frames"] == s["frames"]
+    assert stats.planned_value(rec, "in_frame_ratio") == pytest.approx(s["frames"] / 30)
+    assert stats.survival_time(rec) == (pytest.approx(s["frames"] / 30), True)

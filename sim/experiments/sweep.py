@@ -277,7 +277,7 @@ def choose_tracking(tracking: Tracking, workers: int, ray: bool) -> bool:
     return not ray and 2 * max(1, workers) <= usable_cores()
 
 
-def execute(spec: RunSpec, tracker_process: bool = True) -> dict:
+def execute(spec: RunSpec, tracker_process: bool = True, reuse_builds: bool = True) -> dict:
     """Run one spec to completion and return its result record.
 
     A failing run is recorded, never raised: ``outcome`` is ``completed``,
@@ -285,10 +285,19 @@ def execute(spec: RunSpec, tracker_process: bool = True) -> dict:
     kept) or ``error`` (see :func:`sim.experiments.stats.outcome`). A run
     stopped by a signal raises ``KeyboardInterrupt`` instead: it has no
     record, and a later invocation runs it.
+
+    With ``reuse_builds`` this process keeps the last static world build
+    (:func:`sim.world.model.cache_static_builds`): runs are handed out seed by
+    seed with the trackers innermost, so a worker's next run is mostly the
+    same scene and seed with another tracker, and skips most of the build.
+    The results are bit-identical.
     """
     import sim  # noqa: F401  (MUJOCO_GL before mujoco loads)
     from sim.loop.record import summarise
     from sim.loop.runner import ClosedLoop, RunOptions
+    from sim.world.model import cache_static_builds
+
+    cache_static_builds(1 if reuse_builds else 0)
 
     base = {"run_id": spec.run_id, "base_scene": spec.base_scene, "params": dict(spec.params),
             "tracker": spec.tracker, "seed": spec.seed, "duration_s": spec.duration_s}

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import copy
 import math
+from collections import OrderedDict
 from dataclasses import dataclass
 
 import mujoco
@@ -33,6 +35,63 @@ class RotorGeometry:
     hover_thrust: float  # per rotor for the whole vehicle's weight, N
 
 
+@dataclass(frozen=True)
+class _StaticBuild:
+    """What a World builds from its config and seed alone: identical for every run of the same scene and seed."""
+
+    town: object
+    target_path: PathTrajectory
+    spec: mujoco.MjSpec
+    composition: Composition
+    model: mujoco.MjModel  # as compiled; never stepped (each World steps its own copy)
+
+
+_STATIC_BUILDS: OrderedDict[SceneConfig, _StaticBuild] = OrderedDict()
+_static_cache_size = 0  # builds kept per process; 0: none (each World builds its own)
+
+
+def cache_static_builds(size: int) -> None:
+    """Keep the last ``size`` static builds in this process, so runs of the same scene and seed share them.
+
+    A sweep worker flies every tracker in the same (parameter set, seed) one
+    after another: the town, the target's path, the spec and the compiled
+    model are the same for each, and building them is most of a World's
+    construction. Each World then steps a copy of the compiled model (the
+    animation writes into its model), and every stream it draws from during
+    a run is created afresh, so a run from the cache is bit-identical to a
+    run built from scratch. 0 turns the cache off and empties it.
+    """
+    global _static_cache_size
+    if size < 0:
+        raise ValueError(f"cache size must be >= 0, got {size}")
+    _static_cache_size = size
+    while len(_STATIC_BUILDS) > size:
+        _STATIC_BUILDS.popitem(last=False)
+
+
+def _static_build(cfg: SceneConfig) -> tuple[_StaticBuild, bool]:
+    """The static build of ``cfg`` and whether it came from the cache (then its model must be copied)."""
+    hit = _STATIC_BUILDS.get(cfg) if _static_cache_size else None
+    if hit is not None:
+        _STATIC_BUILDS.move_to_end(cfg)
+        return hit, True
+    layout_rng, compose_rng, tex_rng, target_rng = (stream(cfg.seed, n) for n in ("layout", "compose", "textures",
+                                                                                   "target_path"))
+    look_rng = stream(cfg.seed, "target_look")
+    target_style = int(look_rng.integers(0, len(models.CAR_STYLES)))
+    town = build_town(cfg.environment, layout_rng, props_rng=stream(cfg.seed, "street_props"),
+                      furniture=cfg.environment.street_furniture,
+                      n_styles=len(models.CAR_STYLES),
+                      lookalike=(tuple(cfg.target.color), target_style) if cfg.target.kind == "car" else None)
+    target_path = target_trajectory(cfg, town, target_rng)  # before the model: it may unpark cars
+    spec, composition = build(cfg, town, compose_rng, tex_rng, target_style)
+    built = _StaticBuild(town=town, target_path=target_path, spec=spec, composition=composition,
+                         model=spec.compile())
+    if _static_cache_size:
+        _STATIC_BUILDS[cfg] = built
+        while len(_STATIC_BUILDS) > _static_cache_size:
+            _STATIC_BUILDS.popitem(last=False)
+    return built, _static_cache_size > 0
 
 
 def _distance_table(path: PathTrajectory, duration_s: float, dt: float = 0.2) -> np.ndarray:
@@ -64,18 +123,10 @@ class World:
         from scenes.loader import validate
 
         self.cfg = validate(cfg, f"scene {cfg.name!r}")  # also configs built in code: rates must divide
-        layout_rng, compose_rng, tex_rng, target_rng = (stream(cfg.seed, n) for n in ("layout", "compose", "textures",
-                                                                                       "target_path"))
-        look_rng = stream(cfg.seed, "target_look")
-        target_style = int(look_rng.integers(0, len(models.CAR_STYLES)))
-        self.town = build_town(cfg.environment, layout_rng, props_rng=stream(cfg.seed, "street_props"),
-                               furniture=cfg.environment.street_furniture,
-                               n_styles=len(models.CAR_STYLES),
-                               lookalike=(tuple(cfg.target.color), target_style) if cfg.target.kind == "car" else None)
-        self.target_path = target_trajectory(cfg, self.town, target_rng)  # before the model: it may unpark cars
-        self.spec, self.composition = build(cfg, self.town, compose_rng, tex_rng, target_style)
-        self.composition: Composition
-        self.model = self.spec.compile()
+        static, shared = _static_build(self.cfg)  # see cache_static_builds
+        self.town, self.target_path, self.spec = static.town, static.target_path, static.spec
+        self.composition: Composition = static.composition
+        self.model = copy.deepcopy(static.model) if shared else static.model
         self.data = mujoco.MjData(self.model)
         m = self.model
         name = lambda kind, n: mujoco.mj_name2id(m, kind, n)  # noqa: E731

@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -728,3 +729,25 @@ def test_a_crashed_run_is_recorded_as_a_crash_with_its_summary(tmp_path, monkeyp
     assert s["frames"] < s["frames_planned"] == 30 and s["tracking"]["scored_frames"] == s["frames"]
     assert stats.planned_value(rec, "in_frame_ratio") == pytest.approx(s["frames"] / 30)
     assert stats.survival_time(rec) == (pytest.approx(s["frames"] / 30), True)
+
+
+@pytest.mark.rendering
+def test_a_run_from_a_reused_world_build_is_bit_identical_to_a_fresh_one(tmp_path):
+    from sim.experiments.sweep import execute
+    from sim.world import model as world_model
+
+    sw = load_sweep(_sweep_file(tmp_path, duration=1.0))
+    spec = sw.runs()[0]
+    other = replace(spec, tracker="srdcf")
+    comparable = lambda rec: json.dumps(rec["summary"], sort_keys=True)  # noqa: E731
+    try:
+        execute(spec, tracker_process=False, reuse_builds=True)  # builds the scene and keeps it
+        (kept,) = world_model._STATIC_BUILDS.values()
+        reused = execute(other, tracker_process=False, reuse_builds=True)  # the same scene and seed: reused
+        assert list(world_model._STATIC_BUILDS.values()) == [kept] and kept.model.nbody > 0
+    finally:
+        world_model.cache_static_builds(0)
+    fresh = execute(other, tracker_process=False, reuse_builds=False)
+    assert not world_model._STATIC_BUILDS
+    assert reused["outcome"] == fresh["outcome"] == "completed"
+    assert comparable(reused) == comparable(fresh)

@@ -1,19 +1,31 @@
-"""Sweep throughput (runs per minute) with 1 and 2 local workers, and the per-run wall-time split.
+"""Sweep throughput: runs per minute with 1 and 2 local workers, tracking in-process against pipelined, in one run.
 
-Usage: python benchmarks/sweep_scaling.py [--runs 4] [--duration 6] [--tracker cpcf] [--repeats 1]
+Usage: python benchmarks/sweep_scaling.py [--scene vibration] [--tracker cpcf] [--duration 10] [--runs 6]
+                                          [--repeats 1] [--no-reuse]
 
-Runs the same small sweep (chase_car, one tracker, distinct seeds) with 1
-worker and with 2 workers into fresh folders, ``--repeats`` times each in
-alternating order, and prints the median runs per minute of each, their
-ratio, and the mean per-run split (render, truth, track, control, physics)
-that ``summary.json`` records. The split is what extrapolates to other
-machines: rendering is the part a GPU takes over.
+Runs the same small sweep (one scene and tracker, seeds 1..--runs) four
+ways into fresh folders: 1 and 2 workers, each with the tracker in the
+worker's own process (``inline``) and in a second process per run
+(``process``, pipelined: the next frame renders while this one is tracked).
+``--repeats`` measurements each, in alternating order so drift in the
+machine's load cancels. Prints each configuration's runs per minute (runs
+over the wall time from start to the last result, worker start-up and JIT
+included), the median per configuration, the in-process/pipelined ratio per
+worker count, and the mean per-run split (render, truth, track, control,
+physics) that ``summary.json`` records. The load average before and after says
+whether the machine was idle; the figures mean little when it was not.
+
+With one tracker, consecutive runs of a worker differ in seed, so the reuse
+of static world builds between runs (which helps when several trackers fly
+the same scene and seed) does not show here; ``--trackers`` with several
+names measures it (``--no-reuse`` turns it off).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import statistics
 import sys
 import tempfile
@@ -21,45 +33,61 @@ import time
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from sim.experiments.pool import usable_cores  # noqa: E402
 from sim.experiments.sweep import SPLIT_KEYS, load_sweep, run_sweep  # noqa: E402
+
+CONFIGS = ((1, "inline"), (1, "process"), (2, "inline"), (2, "process"))
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--runs", type=int, default=4, help="runs per measurement (distinct seeds)")
-    parser.add_argument("--duration", type=float, default=6.0, help="simulated seconds per run")
-    parser.add_argument("--tracker", default="cpcf")
-    parser.add_argument("--repeats", type=int, default=1, help="measurements per worker count")
+    parser.add_argument("--scene", default="vibration", help="base scene (default vibration, the study's)")
+    parser.add_argument("--trackers", default="cpcf", help="comma-separated trackers (default cpcf)")
+    parser.add_argument("--duration", type=float, default=10.0, help="simulated seconds per run (default 10)")
+    parser.add_argument("--runs", type=int, default=6, help="seeds, i.e. runs per tracker per measurement")
+    parser.add_argument("--repeats", type=int, default=1, help="measurements per configuration")
+    parser.add_argument("--no-reuse", action="store_true", help="build every world from scratch")
     args = parser.parse_args()
-    rpm: dict[int, list[float]] = {1: [], 2: []}
-    splits: dict[int, list[dict]] = {1: [], 2: []}
+    trackers = [t.strip() for t in args.trackers.split(",") if t.strip()]
+    load0 = os.getloadavg()
+    print(f"{usable_cores()} usable cores; load average {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}; "
+          f"{args.scene}, {', '.join(trackers)}, {args.runs} seeds of {args.duration:g} s, "
+          f"world reuse {'off' if args.no_reuse else 'on'}")
+    rpm: dict[tuple, list[float]] = {c: [] for c in CONFIGS}
+    splits: dict[tuple, list[dict]] = {c: [] for c in CONFIGS}
     with tempfile.TemporaryDirectory() as tmp:
         spec = Path(tmp) / "scaling.toml"
-        spec.write_text(f'name = "scaling"\nbase_scene = "chase_car"\ntrackers = ["{args.tracker}"]\n'
+        spec.write_text(f'name = "scaling"\nbase_scene = "{args.scene}"\ntrackers = {json.dumps(trackers)}\n'
                         f"seeds = {list(range(1, args.runs + 1))}\nduration_s = {args.duration}\n")
         sweep = load_sweep(spec)
         for rep in range(args.repeats):
-            for workers in ((1, 2) if rep % 2 == 0 else (2, 1)):  # alternate so drift in machine load cancels
-                out = Path(tmp) / f"w{workers}-{rep}"
+            for workers, tracking in (CONFIGS if rep % 2 == 0 else CONFIGS[::-1]):
+                out = Path(tmp) / f"w{workers}-{tracking}-{rep}"
                 t0 = time.perf_counter()
-                records = run_sweep(sweep, out, workers=workers)
+                records = run_sweep(sweep, out, workers=workers, tracking=tracking, check=rep == 0,
+                                    reuse_builds=not args.no_reuse)
                 wall = time.perf_counter() - t0
-                assert all(r["ok"] for r in records), [r.get("error") for r in records]
+                bad = [r.get("error") for r in records if r.get("outcome") != "completed"]
+                assert not bad, bad
                 summary = json.loads((out / "summary.json").read_text())
-                rpm[workers].append(60.0 * len(records) / wall)
-                splits[workers].append(summary["per_run"])
-                print(f"{workers} worker(s): {len(records)} runs of {args.duration:g} s in {wall:.1f} s wall "
-                      f"= {rpm[workers][-1]:.2f} runs/min")
-    med = {w: statistics.median(v) for w, v in rpm.items()}
-    print(f"median runs per minute: 1 worker {med[1]:.2f}, 2 workers {med[2]:.2f}; "
-          f"ratio 2/1 = {med[2] / med[1]:.2f}x")
+                assert summary["sessions"][-1]["tracking"] == tracking
+                rpm[(workers, tracking)].append(60.0 * len(records) / wall)
+                splits[(workers, tracking)].append(summary["per_run"])
+                print(f"{workers} worker(s), {tracking:7s}: {len(records)} runs in {wall:6.1f} s wall = "
+                      f"{rpm[(workers, tracking)][-1]:5.2f} runs/min", flush=True)
+    load1 = os.getloadavg()
+    med = {c: statistics.median(v) for c, v in rpm.items()}
+    print(f"\nload average after: {load1[0]:.2f} {load1[1]:.2f} {load1[2]:.2f}")
+    print("| workers | tracking | runs/min (median) | per run: wall s | render | truth | track | control | physics |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for c in CONFIGS:
+        per = {k: statistics.mean(s[f"{k}_s"] for s in splits[c]) for k in SPLIT_KEYS}
+        wall = statistics.mean(s["wall_s"] for s in splits[c])
+        print(f"| {c[0]} | {c[1]} | {med[c]:.2f} | {wall:.1f} | " + " | ".join(f"{per[k]:.1f}" for k in SPLIT_KEYS)
+              + " |")
     for workers in (1, 2):
-        per = {k: statistics.mean(s[f"{k}_s"] for s in splits[workers]) for k in SPLIT_KEYS}
-        wall = statistics.mean(s["wall_s"] for s in splits[workers])
-        other = wall - sum(per.values())
-        parts = ", ".join(f"{k} {v:.1f} s ({100 * v / wall:.0f} %)" for k, v in per.items())
-        print(f"per run with {workers} worker(s): {wall:.1f} s wall = {parts}, other {other:.1f} s "
-              f"({100 * other / wall:.0f} %)")
+        print(f"{workers} worker(s): in-process / pipelined = {med[(workers, 'inline')] / med[(workers, 'process')]:.2f}x")
+    print(f"2 workers in-process / 1 worker pipelined = {med[(2, 'inline')] / med[(1, 'process')]:.2f}x")
     return 0
 
 

@@ -400,7 +400,7 @@ def _died(spec: RunSpec, why: str) -> dict:
 
 def run_sweep(sweep: Sweep, out: Path, workers: int = 1, ray_address: str | None = None,
               progress=None, retry_failed: bool = False, tracking: Tracking = "auto",
-              stop: StopSignals | None = None, check: bool = True) -> list[dict]:
+              stop: StopSignals | None = None, check: bool = True, reuse_builds: bool = True) -> list[dict]:
     """Run every pending run of ``sweep`` and write results; returns the records of the runs done.
 
     Parameters
@@ -422,6 +422,8 @@ def run_sweep(sweep: Sweep, out: Path, workers: int = 1, ray_address: str | None
         ``KeyboardInterrupt`` once its results are written.
     check : bool
         Build every tracker once before the first run (:func:`check_trackers`).
+    reuse_builds : bool
+        Let each worker reuse its last static world build (see :func:`execute`).
 
     Besides ``runs/`` this writes ``results.csv`` and ``summary.json`` (see
     :func:`write_sweep_summary`), also when the sweep is stopped: then they
@@ -433,7 +435,7 @@ def run_sweep(sweep: Sweep, out: Path, workers: int = 1, ray_address: str | None
     if own_stop:
         stop = StopSignals().__enter__()
     try:
-        _run(sweep, Path(out), workers, ray_address, progress, retry_failed, tracking, stop)
+        _run(sweep, Path(out), workers, ray_address, progress, retry_failed, tracking, stop, reuse_builds)
     finally:
         if own_stop:
             stop.__exit__(None, None, None)
@@ -444,7 +446,7 @@ def run_sweep(sweep: Sweep, out: Path, workers: int = 1, ray_address: str | None
 
 
 def _run(sweep: Sweep, out: Path, workers: int, ray_address: str | None, progress, retry_failed: bool,
-         tracking: Tracking, stop: StopSignals) -> None:
+         tracking: Tracking, stop: StopSignals, reuse_builds: bool) -> None:
     started = time.perf_counter()
     code = code_provenance()
     runs_dir = out / "runs"
@@ -472,24 +474,25 @@ def _run(sweep: Sweep, out: Path, workers: int, ray_address: str | None, progres
 
     if progress:
         progress(done, failed, len(specs) - done - failed)
-    in_process_tracker = choose_tracking(tracking, 1 if ray_address else workers, bool(ray_address))
+    tracker_process = choose_tracking(tracking, 1 if ray_address else workers, bool(ray_address))
     try:
         if ray_address:
-            _run_ray(ray_address, pending, finish, stop)
+            _run_ray(ray_address, pending, finish, stop, tracker_process, reuse_builds)
         elif workers <= 1:
             for spec in pending:
                 if stop.requested:
                     break
                 stop.interruptible = True
                 try:
-                    rec = execute(spec, tracker_process=in_process_tracker)
+                    rec = execute(spec, tracker_process=tracker_process, reuse_builds=reuse_builds)
                 except KeyboardInterrupt:
                     break
                 finally:
                     stop.interruptible = False
                 finish(rec)
         else:
-            pool = WorkerPool(workers, f"{__name__}:execute", {"tracker_process": in_process_tracker})
+            pool = WorkerPool(workers, f"{__name__}:execute", {"tracker_process": tracker_process,
+                                                                "reuse_builds": reuse_builds})
             pool.run(pending, on_result=lambda spec, rec: finish(rec),
                      on_death=lambda spec, why: finish(_died(spec, why)), stop=stop)
     finally:
@@ -498,7 +501,7 @@ def _run(sweep: Sweep, out: Path, workers: int, ray_address: str | None, progres
         backend = "ray" if ray_address else ("pool" if workers > 1 else "serial")
         session = {"backend": backend, "workers": None if ray_address else max(1, workers),
                    "ray_address": ray_address, "runs_executed": executed,
-                   "tracking": "process" if in_process_tracker else "inline",
+                   "tracking": "process" if tracker_process else "inline", "reuse_builds": reuse_builds,
                    "wall_s": time.perf_counter() - started, "code": code,
                    "stopped_by": stop.name or None}
         end_code = code_provenance()
@@ -507,9 +510,10 @@ def _run(sweep: Sweep, out: Path, workers: int, ray_address: str | None, progres
         write_sweep_summary(sweep, ordered, out / "summary.json", session, len(specs))
 
 
-def _run_ray(address: str, pending: list[RunSpec], finish, stop: StopSignals) -> None:
+def _run_ray(address: str, pending: list[RunSpec], finish, stop: StopSignals, tracker_process: bool,
+             reuse_builds: bool) -> None:
     ray, remote, started = _ray_remote(address)
-    futures = {remote.remote(s, tracker_process=False): s for s in pending}
+    futures = {remote.remote(s, tracker_process=tracker_process, reuse_builds=reuse_builds): s for s in pending}
     remaining = list(futures)
     try:
         while remaining and not stop.requested:

@@ -3,16 +3,17 @@
 Usage: python benchmarks/sweep_scaling.py [--scene vibration] [--tracker cpcf] [--duration 10] [--runs 6]
                                           [--repeats 1] [--no-reuse]
 
-Runs the same small sweep (one scene and tracker, seeds 1..--runs) four
-ways into fresh folders: 1 and 2 workers, each with the tracker in the
-worker's own process (``inline``) and in a second process per run
-(``process``, pipelined: the next frame renders while this one is tracked).
-``--repeats`` measurements each, in alternating order so drift in the
-machine's load cancels. Prints each configuration's runs per minute (runs
-over the wall time from start to the last result, worker start-up and JIT
-included), the median per configuration, the in-process/pipelined ratio per
-worker count, and the mean per-run split (render, truth, track, control,
-physics) that ``summary.json`` records. The load average before and after says
+Runs the same small sweep (one scene, seeds 1..--runs) four ways, each as a
+fresh ``uavtrack sweep`` process into a fresh folder: 1 and 2 workers, each
+with the tracker in the worker's own process (``--tracking inline``) and in a
+second process per run (``--tracking process``, pipelined: the next frame
+renders while this one is tracked). ``--repeats`` measurements each, in
+alternating order so drift in the machine's load cancels. Prints each
+configuration's runs per minute (runs over the command's wall time, so
+imports, worker start-up and JIT compilation are paid as a user pays them),
+the median per configuration, the in-process/pipelined ratio per worker
+count, and the mean per-run split (render, truth, track, control, physics)
+that ``summary.json`` records. The load average before and after says
 whether the machine was idle; the figures mean little when it was not.
 
 With one tracker, consecutive runs of a worker differ in seed, so the reuse
@@ -27,14 +28,16 @@ import argparse
 import json
 import os
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
 from sim.experiments.pool import usable_cores  # noqa: E402
-from sim.experiments.sweep import SPLIT_KEYS, load_sweep, run_sweep  # noqa: E402
+from sim.experiments.sweep import SPLIT_KEYS, check_trackers, load_sweep  # noqa: E402
 
 CONFIGS = ((1, "inline"), (1, "process"), (2, "inline"), (2, "process"))
 
@@ -55,25 +58,31 @@ def main() -> int:
           f"world reuse {'off' if args.no_reuse else 'on'}")
     rpm: dict[tuple, list[float]] = {c: [] for c in CONFIGS}
     splits: dict[tuple, list[dict]] = {c: [] for c in CONFIGS}
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(REPO)] + [p for p in [os.environ.get("PYTHONPATH")] if p])}
     with tempfile.TemporaryDirectory() as tmp:
         spec = Path(tmp) / "scaling.toml"
         spec.write_text(f'name = "scaling"\nbase_scene = "{args.scene}"\ntrackers = {json.dumps(trackers)}\n'
                         f"seeds = {list(range(1, args.runs + 1))}\nduration_s = {args.duration}\n")
         sweep = load_sweep(spec)
+        check_trackers(sweep.trackers)
         for rep in range(args.repeats):
             for workers, tracking in (CONFIGS if rep % 2 == 0 else CONFIGS[::-1]):
                 out = Path(tmp) / f"w{workers}-{tracking}-{rep}"
+                cmd = [sys.executable, "-m", "sim.cli", "sweep", str(spec), "--out", str(out), "--workers",
+                       str(workers), "--tracking", tracking, "--quiet"] + (["--no-reuse-builds"] if args.no_reuse else [])
                 t0 = time.perf_counter()
-                records = run_sweep(sweep, out, workers=workers, tracking=tracking, check=rep == 0,
-                                    reuse_builds=not args.no_reuse)
+                res = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=REPO)
                 wall = time.perf_counter() - t0
-                bad = [r.get("error") for r in records if r.get("outcome") != "completed"]
-                assert not bad, bad
+                if res.returncode != 0:
+                    raise SystemExit(f"{' '.join(cmd)} failed ({res.returncode}): {res.stderr[-2000:]}")
                 summary = json.loads((out / "summary.json").read_text())
-                assert summary["sessions"][-1]["tracking"] == tracking
-                rpm[(workers, tracking)].append(60.0 * len(records) / wall)
+                session = summary["sessions"][-1]
+                assert session["tracking"] == tracking and summary["runs_ok"] == len(sweep.runs()), summary
+                assert session["reuse_builds"] is (not args.no_reuse)
+                n = summary["runs_ok"]
+                rpm[(workers, tracking)].append(60.0 * n / wall)
                 splits[(workers, tracking)].append(summary["per_run"])
-                print(f"{workers} worker(s), {tracking:7s}: {len(records)} runs in {wall:6.1f} s wall = "
+                print(f"{workers} worker(s), {tracking:7s}: {n} runs in {wall:6.1f} s wall = "
                       f"{rpm[(workers, tracking)][-1]:5.2f} runs/min", flush=True)
     load1 = os.getloadavg()
     med = {c: statistics.median(v) for c, v in rpm.items()}

@@ -71,7 +71,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
     from sim.experiments.pool import StopSignals
     from sim.experiments.report import write_report
-    from sim.experiments.sweep import check_trackers, load_records, load_sweep, run_sweep
+    from sim.experiments.sweep import check_trackers, load_sweep, run_sweep
 
     if args.workers < 1:
         raise CLIError(f"--workers must be >= 1, got {args.workers}")
@@ -90,9 +90,9 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
                 bar.n = done + failed
                 bar.set_postfix(done=done, failed=failed, remaining=remaining)
                 bar.refresh()
-            run_sweep(sweep, out, workers=args.workers, ray_address=args.ray, progress=progress,
-                      retry_failed=args.retry_failed, tracking=args.tracking, stop=stop, check=False)
-        records, _ = load_records(sweep, out)
+            records = run_sweep(sweep, out, workers=args.workers, ray_address=args.ray, progress=progress,
+                                retry_failed=args.retry_failed, tracking=args.tracking, stop=stop, check=False,
+                                reuse_builds=not args.no_reuse_builds)
         report = write_report(sweep, records, out) if records else None
     failed = sum(1 for r in records if r.get("outcome") == "error")
     crashed = sum(1 for r in records if r.get("outcome") == "crashed")
@@ -479,6 +479,9 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--tracking", choices=("auto", "inline", "process"), default="auto",
                        help="track in each worker (inline) or in a second process per run (process); auto: a second "
                             "process only while two per worker fit in the cores (results are identical)")
+    sweep.add_argument("--no-reuse-builds", action="store_true",
+                       help="build every run's world from scratch instead of reusing a worker's last build of the "
+                            "same scene and seed (slower; results are identical)")
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
     sweep.set_defaults(func=_cmd_sweep)
 

@@ -240,6 +240,7 @@ class WorkerPool:
             workers are ended.
         """
         queue = deque(tasks)
+        finished = False
         try:
             for _ in range(min(self.workers, len(queue))):
                 self._spawn()
@@ -259,8 +260,10 @@ class WorkerPool:
                     break
                 self._collect(on_result, on_death, queue, stop)
             self._drain(on_result)
+            finished = True
         finally:
-            self._close(stopping=stop.requested)
+            # stopped, or an error here (e.g. a full disk in on_result): end the runs in flight, do not wait for them
+            self._close(stopping=stop.requested or not finished)
 
     def _collect(self, on_result, on_death, queue, stop) -> None:
         for w in list(self._pool):

@@ -348,7 +348,7 @@ def _verdict_lines(sweep: Sweep, rows: list[stats.PairedRow], significant: list[
                  f"of every swept parameter ({size_text} tests). Families are not corrected against each other, so "
                  "across all comparisons and metrics of this report more than 5 % of \"significant\" marks can be "
                  f"chance. Significant: Holm p ≤ {ALPHA}. Time to first loss is restricted at the run length (a run "
-                 "never lost counts its length).")
+                 "never lost counts its length; a crash is a loss at the crash).")
     lines.append("")
     if not significant:
         lines += [f"**No difference is significant** after Holm correction (no tracker against `{sweep.baseline}`"

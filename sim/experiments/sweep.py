@@ -435,18 +435,17 @@ def run_sweep(sweep: Sweep, out: Path, workers: int = 1, ray_address: str | None
     if own_stop:
         stop = StopSignals().__enter__()
     try:
-        _run(sweep, Path(out), workers, ray_address, progress, retry_failed, tracking, stop, reuse_builds)
+        records = _run(sweep, Path(out), workers, ray_address, progress, retry_failed, tracking, stop, reuse_builds)
     finally:
         if own_stop:
             stop.__exit__(None, None, None)
-    records, _ = load_records(sweep, Path(out))
     if own_stop and stop.requested:
         raise KeyboardInterrupt
     return records
 
 
 def _run(sweep: Sweep, out: Path, workers: int, ray_address: str | None, progress, retry_failed: bool,
-         tracking: Tracking, stop: StopSignals, reuse_builds: bool) -> None:
+         tracking: Tracking, stop: StopSignals, reuse_builds: bool) -> list[dict]:
     started = time.perf_counter()
     code = code_provenance()
     runs_dir = out / "runs"
@@ -508,6 +507,7 @@ def _run(sweep: Sweep, out: Path, workers: int, ray_address: str | None, progres
         if (end_code["commit"], end_code["clean"]) != (code["commit"], code["clean"]):
             session["code_at_end"] = end_code  # the tree changed while the sweep ran: its runs may mix versions
         write_sweep_summary(sweep, ordered, out / "summary.json", session, len(specs))
+    return ordered
 
 
 def _run_ray(address: str, pending: list[RunSpec], finish, stop: StopSignals, tracker_process: bool,

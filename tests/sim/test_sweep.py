@@ -571,7 +571,7 @@ def test_a_sweep_with_a_tracker_that_cannot_be_built_refuses_to_start(tmp_path):
 # ---------------------------------------------------------------- resume, provenance and rebuild, without simulating
 
 
-def _fake_execute(spec, tracker_process=True):
+def _fake_execute(spec, tracker_process=True, reuse_builds=True):
     """A run record as execute writes it, made up from the spec (no simulation): AUC depends on tracker and seed."""
     from sim.experiments import stats
 
@@ -595,9 +595,9 @@ def fake_runs(monkeypatch):
 
     calls = []
 
-    def fake(spec, tracker_process=True):
+    def fake(spec, tracker_process=True, reuse_builds=True):
         calls.append(spec.run_id)
-        return _fake_execute(spec, tracker_process)
+        return _fake_execute(spec, tracker_process, reuse_builds)
 
     monkeypatch.setattr(sweep_module, "execute", fake)
     return calls

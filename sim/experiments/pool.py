@@ -21,6 +21,7 @@ import importlib
 import multiprocessing as mp
 import os
 import signal
+import sys
 import threading
 import time
 import warnings
@@ -150,6 +151,13 @@ def _worker_main(conn, sweep_pid: int, fn_path: str, kwargs: dict) -> None:
         pass
     finally:
         conn.close()
+    if stopping:
+        sys.exit(128 + signal.SIGTERM)  # says "stopped on purpose" to the pool, which then records nothing
+
+
+def _stopped_on_purpose(code: int | None) -> bool:
+    """Killed by, or exited after handling, a signal that someone sends to stop a process."""
+    return code is not None and ((code < 0 and -code in _STOPPED_BY) or (code - 128) in _STOPPED_BY)
 
 
 def exit_text(code: int | None) -> str:
@@ -161,6 +169,8 @@ def exit_text(code: int | None) -> str:
             return f"killed by {signal.Signals(-code).name}"
         except ValueError:
             return f"killed by signal {-code}"
+    if (code - 128) in _STOPPED_BY:
+        return f"ended by {signal.Signals(code - 128).name}"
     return f"exit code {code}"
 
 
@@ -277,7 +287,7 @@ class WorkerPool:
             code, pid = w.proc.exitcode, w.proc.pid
             w.proc.close()
             if w.busy and not stop.requested:
-                if code is not None and code < 0 and -code in _STOPPED_BY:
+                if _stopped_on_purpose(code):
                     warnings.warn(f"sweep worker {pid} was {exit_text(code)} during a run; the run is not "
                                   "recorded and the next invocation runs it", SweepWarning, stacklevel=2)
                 else:

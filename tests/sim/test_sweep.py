@@ -751,3 +751,25 @@ def test_a_run_from_a_reused_world_build_is_bit_identical_to_a_fresh_one(tmp_pat
     assert not world_model._STATIC_BUILDS
     assert reused["outcome"] == fresh["outcome"] == "completed"
     assert comparable(reused) == comparable(fresh)
+
+
+def _pool_task(x: int) -> int:
+    """A WorkerPool task for the test below: 3 dies, 4 is stopped by a SIGTERM from outside."""
+    if x == 3:
+        os._exit(3)
+    if x == 4:
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(30)  # the handler interrupts this
+    return x * x
+
+
+def test_worker_pool_records_a_dead_worker_and_replaces_it(recwarn):
+    from sim.experiments.pool import StopSignals, SweepWarning, WorkerPool
+
+    results, deaths = {}, {}
+    pool = WorkerPool(2, f"{__name__}:_pool_task")
+    pool.run([1, 2, 3, 4, 5], on_result=results.__setitem__, on_death=deaths.__setitem__, stop=StopSignals())
+    assert results == {1: 1, 2: 4, 5: 25}  # the pool went on with new workers
+    assert deaths == {3: "exit code 3"}  # a crash is recorded as the run's error ...
+    stopped = [w for w in recwarn if issubclass(w.category, SweepWarning)]
+    assert len(stopped) == 1 and "was ended by SIGTERM during a run; the run is not recorded" in str(stopped[0].message)

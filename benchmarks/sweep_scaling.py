@@ -69,7 +69,8 @@ def main() -> int:
             for workers, tracking in (CONFIGS if rep % 2 == 0 else CONFIGS[::-1]):
                 out = Path(tmp) / f"w{workers}-{tracking}-{rep}"
                 cmd = [sys.executable, "-m", "sim.cli", "sweep", str(spec), "--out", str(out), "--workers",
-                       str(workers), "--tracking", tracking, "--quiet"] + (["--no-reuse-builds"] if args.no_reuse else [])
+                       str(workers), "--tracking", tracking, "--quiet"]
+                cmd += ["--no-reuse-builds"] if args.no_reuse else []
                 t0 = time.perf_counter()
                 res = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=REPO)
                 wall = time.perf_counter() - t0
@@ -95,7 +96,8 @@ def main() -> int:
         print(f"| {c[0]} | {c[1]} | {med[c]:.2f} | {wall:.1f} | " + " | ".join(f"{per[k]:.1f}" for k in SPLIT_KEYS)
               + " |")
     for workers in (1, 2):
-        print(f"{workers} worker(s): in-process / pipelined = {med[(workers, 'inline')] / med[(workers, 'process')]:.2f}x")
+        ratio = med[(workers, "inline")] / med[(workers, "process")]
+        print(f"{workers} worker(s): in-process / pipelined = {ratio:.2f}x")
     print(f"2 workers in-process / 1 worker pipelined = {med[(2, 'inline')] / med[(1, 'process')]:.2f}x")
     return 0
 

@@ -699,7 +699,8 @@ def _resolution_lines(sweep: Sweep, rows: list[stats.PairedRow]) -> list[str]:
                 star = "*" if math.isfinite(r.p_holm) and r.p_holm <= ALPHA else ""
                 sd_zero = r.diff.sd_diff == 0.0
                 cells.append(f"{r.diff.mean_diff:+.3f}{star} / " + ("–" if sd_zero else _fmt_mdd(r.mdd)))
-            at = "all cells" if param == stats.NO_PARAMETER else f"{_param_tail(param)} = {_fmt_value(json.loads(vkey))}"
+            at = ("all cells" if param == stats.NO_PARAMETER
+                  else f"{_param_tail(param)} = {_fmt_value(json.loads(vkey))}")
             lines.append(f"| {at} | " + " | ".join(cells) + f" | {n} |")
         lines.append("")
     return lines
@@ -760,7 +761,8 @@ def _unoccluded_lines(sweep: Sweep, records: list[dict], rows: list[stats.Paired
         return lines
     lines += ["Every difference significant after Holm in either analysis (Holm p ≤ "
               f"{ALPHA}; `*` marks which):", "",
-              "| metric | tracker | − reference | at | pooled: diff [95 % CI], p, n | unoccluded: diff [95 % CI], p, n |",
+              "| metric | tracker | − reference | at | pooled: diff [95 % CI], p, n "
+              "| unoccluded: diff [95 % CI], p, n |",
               "|---|---|---|---|---|---|"]
 
     def cell(r: stats.PairedRow) -> str:

@@ -245,7 +245,7 @@ def check_trackers(trackers) -> None:
         One line naming the tracker and, from the builder's message, the fix
         (e.g. where NanoTrack's weights go and the command that fetches them).
     """
-    from tracker.errors import TrackerError
+    from tracker.errors import TrackerError, TrackerUnavailableError
     from tracker.registry import create_tracker
 
     for name in trackers:
@@ -255,8 +255,10 @@ def check_trackers(trackers) -> None:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # a missing optional asset (the CN table) is the run's to report
                 create_tracker(name)
-        except TrackerError as exc:
-            raise type(exc)(f"tracker {name!r} cannot be built, so the sweep did not start: {exc}") from None
+        except Exception as exc:  # noqa: BLE001 - whatever stops the build stops the sweep, in one line
+            kind = type(exc) if isinstance(exc, TrackerError) else TrackerUnavailableError
+            why = str(exc) if isinstance(exc, TrackerError) else f"{type(exc).__name__}: {exc}"
+            raise kind(f"tracker {name!r} cannot be built, so the sweep did not start: {why}") from None
 
 
 def choose_tracking(tracking: Tracking, workers: int, ray: bool) -> bool:

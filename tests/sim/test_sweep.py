@@ -773,3 +773,22 @@ def test_worker_pool_records_a_dead_worker_and_replaces_it(recwarn):
     assert deaths == {3: "exit code 3"}  # a crash is recorded as the run's error ...
     stopped = [w for w in recwarn if issubclass(w.category, SweepWarning)]
     assert len(stopped) == 1 and "was ended by SIGTERM during a run; the run is not recorded" in str(stopped[0].message)
+
+
+def test_check_trackers_turns_any_build_failure_into_one_line(monkeypatch):
+    import tracker.registry
+    from sim.experiments.sweep import check_trackers
+    from tracker.errors import AssetError, TrackerError
+
+    def broken(name, **kwargs):
+        if name == "cpcf":
+            raise AssetError("Color Names table corrupt: /x/cn.npy (re-run 'uavtrack assets fetch cn')")
+        raise RuntimeError("cv2 exploded")
+
+    monkeypatch.setattr(tracker.registry, "create_tracker", broken)
+    check_trackers(["oracle"])  # nothing to build
+    with pytest.raises(AssetError, match=r"^tracker 'cpcf' cannot be built, so the sweep did not start: Color Names "
+                                         r"table corrupt: .*uavtrack assets fetch cn"):
+        check_trackers(["oracle", "cpcf"])
+    with pytest.raises(TrackerError, match=r"^tracker 'mil' cannot be built, .*: RuntimeError: cv2 exploded$"):
+        check_trackers(["mil"])

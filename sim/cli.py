@@ -102,8 +102,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
+    from sim.experiments.pool import StopSignals
     from sim.experiments.report import write_report
-    from sim.experiments.sweep import load_sweep, run_sweep
+    from sim.experiments.sweep import check_trackers, load_sweep, run_sweep
 
     if args.workers < 1:
         raise CLIError(f"--workers must be >= 1, got {args.workers}")
@@ -113,18 +114,36 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
             raise CLIError(f"--seeds must be >= 1, got {args.seeds}")
         sweep = sweep.with_seeds(args.seeds)
     out = Path(args.out) if args.out else Path("sweeps") / safe_path_name(sweep.name)
+    check_trackers(sweep.trackers)  # before anything is written: a tracker that cannot be built refuses the sweep
     _writable_folder(out, "sweep folder")
     total = len(sweep.runs())
-    with tqdm(total=total, desc=f"sweep {sweep.name}", unit="run", disable=args.quiet) as bar:
-        def progress(done, failed, remaining):
-            bar.n = done + failed
-            bar.set_postfix(done=done, failed=failed, remaining=remaining)
-            bar.refresh()
-        records = run_sweep(sweep, out, workers=args.workers, ray_address=args.ray, progress=progress,
-                            retry_failed=args.retry_failed)
-    report = write_report(sweep, records, out)
-    failed = sum(1 for r in records if not r.get("ok"))
-    print(f"{len(records)} runs ({failed} failed) -> {out / 'results.csv'}; report: {report}")
+    with StopSignals() as stop:
+        with tqdm(total=total, desc=f"sweep {sweep.name}", unit="run", disable=args.quiet) as bar:
+            def progress(done, failed, remaining):
+                bar.n = done + failed
+                bar.set_postfix(done=done, failed=failed, remaining=remaining)
+                bar.refresh()
+            records = run_sweep(sweep, out, workers=args.workers, ray_address=args.ray, progress=progress,
+                                retry_failed=args.retry_failed, tracking=args.tracking, stop=stop, check=False,
+                                reuse_builds=not args.no_reuse_builds)
+        report = write_report(sweep, records, out) if records else None
+    failed = sum(1 for r in records if r.get("outcome") == "error")
+    crashed = sum(1 for r in records if r.get("outcome") == "crashed")
+    if stop.requested:
+        print(f"uavtrack sweep: stopped by {stop.name}: {len(records)} of {total} runs done are kept in "
+              f"{out / 'runs'}; results.csv, summary.json" + (" and report.md" if report else "")
+              + " are written for them (run the same command again to go on)", file=sys.stderr)
+        return stop.exit_code
+    print(f"{len(records)} runs ({crashed} crashed, {failed} failed) -> {out / 'results.csv'}; report: {report}")
+    return 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from sim.experiments.report import rebuild
+
+    path, found, planned = rebuild(Path(args.out), args.sweep)
+    print(f"rebuilt results.csv, paired.csv, survival.csv and {path} from {found} of {planned} runs in "
+          f"{Path(args.out) / 'runs'}")
     return 0
 
 
@@ -659,8 +678,20 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--seeds", type=int, metavar="N", help="use seeds 1..N instead of the file's (runs done are reused)")
     sweep.add_argument("--out", help="output folder (default sweeps/<name>)")
     sweep.add_argument("--retry-failed", action="store_true", help="run again the runs that failed before")
+    sweep.add_argument("--tracking", choices=("auto", "inline", "process"), default="auto",
+                       help="track in each worker (inline) or in a second process per run (process); auto: a second "
+                            "process only while two per worker fit in the cores (results are identical)")
+    sweep.add_argument("--no-reuse-builds", action="store_true",
+                       help="build every run's world from scratch instead of reusing a worker's last build of the "
+                            "same scene and seed (slower; results are identical)")
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
     sweep.set_defaults(func=_cmd_sweep)
+
+    report = sub.add_parser("report", help="rebuild a sweep's results.csv, paired.csv, survival.csv and report.md "
+                                           "from OUT/runs/ (runs nothing)")
+    report.add_argument("out", metavar="OUT", help="the sweep's output folder")
+    report.add_argument("--sweep", help="sweep .toml (default: the definition OUT/summary.json recorded)")
+    report.set_defaults(func=_cmd_report)
 
     export = sub.add_parser("export", help="write a scene's run as a UAV123-layout sequence")
     export.add_argument("scene")
@@ -704,7 +735,7 @@ def main(argv: list[str] | None = None) -> int:
     except SystemExit as exc:  # a usage error (one line, code 2) or --help (code 0)
         return exc.code if isinstance(exc.code, int) else EXIT_BAD_INPUT
     errors: tuple[type[BaseException], ...] = (CLIError, TrackerError)
-    if args.command in ("scenes", "render", "run", "sweep", "export"):
+    if args.command in ("scenes", "render", "run", "sweep", "export", "report"):
         import sim  # noqa: F401  (MUJOCO_GL default before mujoco loads)
         from scenes.loader import SceneError
         from sim.sensors.camera import RenderError

@@ -19,15 +19,22 @@ def _gl_available() -> tuple[bool, str]:
 _GL_OK, _GL_WHY = _gl_available()
 
 
+def _under_ci() -> bool:
+    return os.environ.get("CI", "").lower() == "true"
+
+
 def pytest_collection_modifyitems(config, items):
-    if _GL_OK:
-        return
+    if _GL_OK or _under_ci():
+        return  # under CI a rendering test without GL fails in its setup (below) instead of being skipped
     for item in items:
         if "rendering" in item.keywords:
-            if os.environ.get("CI", "").lower() == "true":
-                item.add_marker(pytest.mark.xfail(reason=_GL_WHY, run=False, strict=True))
-            else:
-                item.add_marker(pytest.mark.skip(reason=_GL_WHY))
+            item.add_marker(pytest.mark.skip(reason=_GL_WHY))
+
+
+def pytest_runtest_setup(item):
+    # CI must render: a missing GL context there is a failure of every rendering test, never a skip or xfail
+    if not _GL_OK and _under_ci() and "rendering" in item.keywords:
+        pytest.fail(f"CI=true but {_GL_WHY}", pytrace=False)
 
 
 @pytest.fixture(scope="session")

@@ -15,6 +15,7 @@ from controllers.chase import standoff_error
 from scenes.loader import load_scene
 from sim.loop.frame_row import CSV_COLUMNS
 from sim.loop.runner import ClosedLoop, RunOptions, write_summary
+from tracker.benchmark.metrics import SUCCESS_THRESHOLDS
 
 from .child_progress import Child
 
@@ -60,6 +61,8 @@ def test_oracle_keeps_target_centred_and_streams_every_frame(tmp_path):
     assert s["closed_loop"]["in_frame_ratio"] == 1.0
     assert s["closed_loop"]["center_offset_rms_px"] < 15
     assert s["tracking"]["precision"] == 1.0 and s["closed_loop"]["track_losses"] == 0 and not obs.events
+    # the box is this frame's own (a frame-late one is 0.16 px off here: the chase keeps the car still on screen)
+    assert s["tracking"]["mean_center_error_px"] < 1e-6
     for section, keys in SUMMARY_KEYS.items():
         assert keys <= set(s[section])
     assert {"scene", "tracker", "seed", "deterministic", "versions"} <= set(s)
@@ -70,6 +73,20 @@ def test_oracle_keeps_target_centred_and_streams_every_frame(tmp_path):
     # the summary's standoff RMS is the RMS of the rows' errors, which are the controller's own metric
     errs = np.array([r.standoff_error_m for r in obs.rows])
     assert math.isclose(s["closed_loop"]["standoff_error_rms_m"], float(np.sqrt(np.mean(errs**2))), rel_tol=1e-9)
+
+
+def test_an_exact_oracle_scores_the_top_auc_that_a_frame_late_box_misses():
+    # Under rotor vibration the car jitters on screen from frame to frame. The oracle's box is the frame's own
+    # projected truth, so its IoU is 1 on every scored frame and its AUC is the top of the success curve: every
+    # threshold but the last (IoU > 1). Measured, 4 s at 320x240: a box one frame late scores 0.918 (centre
+    # error 0.91 px), the exact one 20/21 = 0.952.
+    cfg = load_scene("vibration", {"camera.width": 320, "camera.height": 240, "environment.texture_px": 512})
+    rec = ClosedLoop(cfg, RunOptions(tracker="oracle", duration_s=4.0)).run()
+    tracking = rec.summary()["tracking"]
+    assert rec.error is None
+    top = (len(SUCCESS_THRESHOLDS) - 1) / len(SUCCESS_THRESHOLDS)
+    assert tracking["auc"] >= top - 1e-9, tracking
+    assert tracking["mean_center_error_px"] < 1e-6, tracking
 
 
 def test_rows_hold_the_exposure_instant_and_results_arrive_after_the_latency():

@@ -4,14 +4,17 @@ The logger is fed by a driver that plays the closed loop's part without
 rendering or tracking (3000 rendered CPCF frames take minutes on two shared
 cores): a real World for the static scene, FrameRows moving along a path,
 distinct noise images and tracker maps every frame. RSS is sampled every
-100 frames (after a flush) after a 500-frame warm-up and its Theil-Sen slope bounded; the
-bound is 1.5 MB per 1000 frames, which the old logger's growth (issue 14:
-~5 kB a frame with the log on) and rerun's default allocator setting (~2-2.5
-MB per 1000 frames here) both exceed.
+100 frames (after a flush, with glibc's free heap handed back) after a
+500-frame warm-up, the largest single
+step between two samples is taken out (one allocator segment, see below),
+and the Theil-Sen slope of what is left is bounded at 1.0 MB per 1000 frames,
+which the old logger's growth (issue 14: ~5 kB a frame with the log on)
+exceeds five times.
 """
 
 from __future__ import annotations
 
+import ctypes
 import math
 from types import SimpleNamespace
 
@@ -27,12 +30,42 @@ from tracker.result import TrackResult  # noqa: E402
 
 pytestmark = pytest.mark.rendering  # the World's textures; no frame is rendered
 
+try:
+    _LIBC = ctypes.CDLL("libc.so.6")
+    _LIBC.malloc_trim  # noqa: B018  (glibc only)
+except (OSError, AttributeError):
+    _LIBC = None
+
 N_FRAMES = 3000
 WARMUP = 500
 EVERY = 100
-# 1.5 kB a frame. Measured here: ~0.6 MB per 1000 frames; ~2.0-2.5 with rerun's allocator left at its
-# default (MIMALLOC_PURGE_DELAY unset); issue 14 reported ~5 kB a frame with the old logger.
-MAX_SLOPE_MB_PER_1000 = 1.5
+# 1 kB a frame. Measured here (issue 17, 20+ runs of this driver, free heap handed back before each sample): the
+# steady growth is 0.40-0.53 MB per 1000 frames, but in about one run in three RSS also jumps once by 1.4-2.1 MB
+# at a random frame (an allocator segment, not repeated within the run); a jump mid-window lifts the plain
+# Theil-Sen slope to 1.1-1.4, which is why the bound had been loosened to 1.5. With the largest single step taken
+# out every run reads 0.40-0.62, and a leak keeps its slope (it grows in every interval): an injected 1.0, 1.5 and
+# 5 kB a frame read 1.51, 2.12 and 5.74.
+MAX_SLOPE_MB_PER_1000 = 1.0
+
+
+def slope_without_largest_step(frames: np.ndarray, rss_mb: np.ndarray) -> float:
+    """Theil-Sen slope of ``rss_mb`` over ``frames`` with its largest single increment replaced by the median one.
+
+    Parameters
+    ----------
+    frames : ndarray, shape (N,)
+        Frame counts at the samples.
+    rss_mb : ndarray, shape (N,)
+        Resident set size at each, MB.
+
+    Returns
+    -------
+    float
+        MB per frame.
+    """
+    steps = np.diff(np.asarray(rss_mb, float))
+    steps[np.argmax(steps)] = np.median(steps)
+    return theil_sen_slope(frames, np.concatenate([[0.0], np.cumsum(steps)]))
 
 
 def _loop(scene):
@@ -65,6 +98,17 @@ def _row(k: int, fps: int, width: int, height: int) -> FrameRow:
                     render_s=0.004, truth_s=0.003, track_s=0.008, control_s=0.001)
 
 
+def _release_free_heap() -> None:
+    """Hand glibc's free heap pages back (``malloc_trim``) so RSS counts live memory.
+
+    Building the World frees tens of MB that stay resident; without this, a
+    leak first refills those pages and hides (measured: 1.5 kB a frame did
+    not move the slope at all, 5 kB a frame read 1.5 MB per 1000 frames).
+    """
+    if _LIBC is not None:
+        _LIBC.malloc_trim(0)
+
+
 @pytest.fixture(scope="module")
 def soak(tmp_path_factory):
     from scenes.loader import load_scene
@@ -90,6 +134,7 @@ def soak(tmp_path_factory):
             # this driver outruns the file writer; measure what stays once the backlog is written
             logger.flush()
             frames.append(k + 1)
+            _release_free_heap()
             rss.append(rss_bytes() / 1e6)
             if k + 1 == N_FRAMES // 2:
                 half_bytes = rrd.stat().st_size
@@ -100,8 +145,18 @@ def soak(tmp_path_factory):
 
 def test_rss_slope_is_bounded_after_warmup(soak):
     keep = soak.frames >= WARMUP
-    slope = 1000 * theil_sen_slope(soak.frames[keep], soak.rss[keep])
-    assert slope <= MAX_SLOPE_MB_PER_1000, f"RSS grows {slope:.2f} MB per 1000 frames"
+    slope = 1000 * slope_without_largest_step(soak.frames[keep], soak.rss[keep])
+    assert slope <= MAX_SLOPE_MB_PER_1000, f"RSS grows {slope:.2f} MB per 1000 frames: {soak.rss.round(1).tolist()}"
+
+
+def test_one_allocator_step_is_discounted_but_a_steady_leak_is_not():
+    frames = np.arange(500, 3001, 100)
+    steady = 0.0005 * frames  # 0.5 MB per 1000 frames
+    jump = steady + 2.1 * (frames >= 1800)
+    leak = 0.0015 * frames + 0.05 * np.sin(frames)  # 1.5 MB per 1000 frames, with sampling noise
+    assert 1000 * theil_sen_slope(frames, jump) > 1.0  # what failed about one run in three
+    assert 1000 * slope_without_largest_step(frames, jump) == pytest.approx(0.5, abs=0.01)
+    assert 1000 * slope_without_largest_step(frames, leak) == pytest.approx(1.5, abs=0.1)
 
 
 def test_log_grows_linearly(soak):

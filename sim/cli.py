@@ -97,14 +97,28 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
 def _cmd_export(args: argparse.Namespace) -> int:
     from scenes.loader import load_scene
-    from sim.experiments.export import export_sequence
+    from sim.experiments.export import ExportError, export_sequence
+    from sim.loop.record import VISIBLE_MIN
 
     if args.frames is not None and args.frames < 1:
         raise CLIError(f"--frames must be >= 1, got {args.frames}")
     cfg = load_scene(args.scene)
     _writable_folder(Path(args.out), "--out folder")
-    path = export_sequence(cfg, Path(args.out), frames=args.frames, tracker=args.tracker)
-    print(f"wrote a UAV123-layout sequence to {path}")
+    with StopSignals() as stop:  # a signal ends the run at a frame boundary; the frames so far are annotated
+        try:
+            res = export_sequence(cfg, Path(args.out), frames=args.frames, tracker=args.tracker, stop=stop)
+        except ExportError as exc:
+            raise CLIError(str(exc)) from None
+    if not res.complete:
+        why = "interrupted" if res.error == "interrupted" else f"stopped: {res.error}"
+        print(f"uavtrack export: error: {why}; partial sequence {res.name!r}: {res.frames} of {res.planned} frames "
+              f"(frames and annotations agree) in {res.root}", file=sys.stderr)
+        return stop.exit_code if res.error == "interrupted" else EXIT_BAD_INPUT
+    print(f"wrote a UAV123-layout sequence to {res.root} ({res.frames} frames, {res.hidden} hidden under "
+          f"{VISIBLE_MIN:.0%} visible annotated NaN)")
+    if stop.signum is not None:
+        print(f"uavtrack export: signal {stop.signum} after the last frame; the sequence is complete", file=sys.stderr)
+        return stop.exit_code
     return 0
 
 

@@ -5,7 +5,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-import cv2
 import mujoco
 import numpy as np
 
@@ -15,12 +14,15 @@ from ..world.trajectory import TargetState
 
 _RING = 16  # samples around round geoms
 _GEOM = int(mujoco.mjtObj.mjOBJ_GEOM)  # plain int: comparing arrays with the enum object is slow
-VISIBILITY_RAYS = 384  # rays cast per frame to the target's surface samples
-_MIN_RAYS_PER_GEOM = 4
-_RAY_SLACK_M = 0.02  # a hit this close before the sample point is the sample's own surface, m
-_RAY_SLACK_REL = 1e-3  # ... plus this fraction of the distance
-_MAX_HIDDEN = 4  # rounds of seeing through geoms that enclose the camera
-_GOLDEN = (1 + 5 ** 0.5) / 2
+VISIBILITY_RAYS = 384  # rays per frame: a grid over the target's angular extent
+# a hit this close before the target's surface (met by the same ray, cast at the target alone) is that surface:
+# only rounding, since both casts meet the same triangle; a car touching the target is in front of it
+_RAY_SLACK_M = 1e-5  # m
+_RAY_SLACK_REL = 1e-7  # ... plus this fraction of the distance
+_MAX_HIDDEN = 4  # rounds of seeing through primitive geoms that enclose the camera
+_MAX_PASSES = 16  # faces one ray may pass that the renderer does not draw (culled back faces, inside the near plane)
+_PASS_STEP_M = 1e-4  # a re-cast ray starts this far past the face it passed, m
+_MAX_TAN = 4.0  # the grid's half-extent is capped at tan(76 deg) (a target reaching behind the camera)
 
 
 def _unit_sphere(n_lon: int = _RING, n_lat: int = 9) -> np.ndarray:
@@ -59,62 +61,13 @@ def geom_surface_points(gtype: int, size: np.ndarray, mesh_vertices: np.ndarray 
     raise ValueError(f"no surface sampling for geom type {gtype}")
 
 
-def _fibonacci_sphere(n: int) -> np.ndarray:
-    """(n, 3) nearly uniform unit vectors."""
-    k = np.arange(n) + 0.5
-    z = 1 - 2 * k / n
-    r = np.sqrt(np.maximum(1 - z * z, 0.0))
-    phi = 2 * np.pi * k / _GOLDEN
-    return np.column_stack([r * np.cos(phi), r * np.sin(phi), z])
-
-
-def _sunflower_disk(n: int, radius: float) -> np.ndarray:
-    """(n, 2) nearly uniform points on a disk."""
-    k = np.arange(n) + 0.5
-    rho = radius * np.sqrt(k / n)
-    phi = 2 * np.pi * k / _GOLDEN ** 2
-    return np.column_stack([rho * np.cos(phi), rho * np.sin(phi)])
-
-
-def _split(n: int, areas) -> list[int]:
-    """``n`` samples shared in proportion to ``areas``, at least one each."""
-    areas = np.asarray(areas, float)
-    return [max(int(round(n * a / areas.sum())), 1) for a in areas]
-
-
-def geom_surface_area(model: mujoco.MjModel, g: int) -> float:
-    """Surface area of geom ``g``, m^2 (ellipsoids approximately)."""
-    t, size = int(model.geom_type[g]), model.geom_size[g]
-    if t == mujoco.mjtGeom.mjGEOM_BOX:
-        a, b, c = 2 * size
-        return float(2 * (a * b + b * c + a * c))
-    if t == mujoco.mjtGeom.mjGEOM_SPHERE:
-        return float(4 * np.pi * size[0] ** 2)
-    if t == mujoco.mjtGeom.mjGEOM_ELLIPSOID:  # Knud Thomsen's formula
-        a, b, c = size[:3] ** 1.6075
-        return float(4 * np.pi * ((a * b + a * c + b * c) / 3) ** (1 / 1.6075))
-    if t == mujoco.mjtGeom.mjGEOM_CYLINDER:
-        return float(2 * np.pi * size[0] * (2 * size[1]) + 2 * np.pi * size[0] ** 2)
-    if t == mujoco.mjtGeom.mjGEOM_CAPSULE:
-        return float(2 * np.pi * size[0] * (2 * size[1]) + 4 * np.pi * size[0] ** 2)
-    if t == mujoco.mjtGeom.mjGEOM_MESH:
-        tri = _mesh_triangles(model, int(model.geom_dataid[g]))
-        return float(0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum())
-    raise ValueError(f"no surface sampling for geom type {t} (geom {g})")
-
-
-def _mesh_triangles(model: mujoco.MjModel, mesh: int) -> np.ndarray:
-    """(F, 3, 3) triangles of a mesh in its geom's frame, m."""
-    v0, nv = int(model.mesh_vertadr[mesh]), int(model.mesh_vertnum[mesh])
-    f0, nf = int(model.mesh_faceadr[mesh]), int(model.mesh_facenum[mesh])
-    verts = model.mesh_vert[v0:v0 + nv]
-    return verts[model.mesh_face[f0:f0 + nf]]
-
-
 def points_inside_geom(gtype: int, size: np.ndarray, local: np.ndarray, tol: float = 1e-6) -> np.ndarray:
-    """(N,) whether points in a geom's frame lie strictly inside it (by ``tol`` m), bool.
+    """(N,) whether points in a geom's frame lie strictly inside a primitive geom (by ``tol`` m), bool.
 
-    Primitive geoms only; other types (meshes) report False.
+    Meshes (and planes, height fields) report False: a mesh that encloses the
+    camera is seen through face by face instead (:meth:`GroundTruth._cast`),
+    since one merged mesh holds all of a town's canopies and hiding it whole
+    would hide every other tree too.
     """
     p = np.atleast_2d(local)
     if gtype == mujoco.mjtGeom.mjGEOM_BOX:
@@ -131,95 +84,19 @@ def points_inside_geom(gtype: int, size: np.ndarray, local: np.ndarray, tol: flo
     return np.zeros(len(p), bool)
 
 
-def geom_ray_samples(model: mujoco.MjModel, g: int, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """About ``n`` points spread evenly over geom ``g``'s surface, with outward normals.
+def view_basis(forward: np.ndarray, up_hint: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Right, up and forward unit vectors of a view looking along ``forward`` (world frame).
 
-    Primitive geoms are sampled analytically; mesh geoms by stratified,
-    area-weighted points on their triangles (``mesh_vert``/``mesh_face``,
-    which MuJoCo stores in the geom frame). Deterministic.
-
-    Returns
-    -------
-    points, normals : ndarray, shape (K, 3)
-        In the geom frame; points in m, normals unit length.
-    areas : ndarray, shape (K,)
-        Surface area each sample stands for, m^2 (they sum to the geom's
-        area), so estimates stay unbiased where the counts were rounded.
+    ``up_hint`` (default world z, or world x when looking straight up or
+    down) fixes the roll.
     """
-    t, size = int(model.geom_type[g]), model.geom_size[g]
-    n = max(int(n), 1)
-    if t == mujoco.mjtGeom.mjGEOM_BOX:
-        pts, nrm, wts = [], [], []
-        faces = [(axis, sign) for axis in range(3) for sign in (-1.0, 1.0)]
-        areas = [4 * np.prod([size[k] for k in range(3) if k != axis]) for axis, _ in faces]
-        for (axis, sign), m, face_area in zip(faces, _split(n, areas), areas):
-            u, v = [k for k in range(3) if k != axis]
-            ratio = size[u] / max(size[v], 1e-9)
-            nu = max(int(round(np.sqrt(m * ratio))), 1)
-            nv = max(int(round(m / nu)), 1)
-            gu = (2 * (np.arange(nu) + 0.5) / nu - 1) * size[u]
-            gv = (2 * (np.arange(nv) + 0.5) / nv - 1) * size[v]
-            uu, vv = np.meshgrid(gu, gv, indexing="ij")
-            p = np.zeros((uu.size, 3))
-            p[:, u], p[:, v], p[:, axis] = uu.ravel(), vv.ravel(), sign * size[axis]
-            normal = np.zeros(3)
-            normal[axis] = sign
-            pts.append(p)
-            nrm.append(np.broadcast_to(normal, p.shape))
-            wts.append(np.full(len(p), face_area / len(p)))
-        return np.vstack(pts), np.vstack(nrm), np.concatenate(wts)
-    if t in (mujoco.mjtGeom.mjGEOM_SPHERE, mujoco.mjtGeom.mjGEOM_ELLIPSOID):
-        radii = np.full(3, size[0]) if t == mujoco.mjtGeom.mjGEOM_SPHERE else size[:3]
-        u = _fibonacci_sphere(n)
-        normal = u / radii
-        # the lattice is uniform on the unit sphere; stretching it scales each patch by |radii * normal|-ish
-        stretch = np.prod(radii) * np.linalg.norm(normal, axis=1)
-        area = geom_surface_area(model, g)
-        return (u * radii, normal / np.linalg.norm(normal, axis=1, keepdims=True),
-                area * stretch / stretch.sum())
-    if t in (mujoco.mjtGeom.mjGEOM_CYLINDER, mujoco.mjtGeom.mjGEOM_CAPSULE):
-        r, h = size[0], size[1]
-        cap_area = np.pi * r ** 2 if t == mujoco.mjtGeom.mjGEOM_CYLINDER else 2 * np.pi * r ** 2
-        n_side, n_cap = _split(n, [2 * np.pi * r * 2 * h, cap_area, cap_area])[:2]
-        rings = max(int(round(np.sqrt(n_side * 2 * h / (2 * np.pi * r)))), 1)
-        around = max(int(round(n_side / rings)), 3)
-        ang = 2 * np.pi * (np.arange(around) + 0.5) / around
-        zz = (2 * (np.arange(rings) + 0.5) / rings - 1) * h
-        aa, zg = np.meshgrid(ang, zz, indexing="ij")
-        side_n = np.column_stack([np.cos(aa.ravel()), np.sin(aa.ravel()), np.zeros(aa.size)])
-        pts, nrm = [side_n * r + np.column_stack([np.zeros((aa.size, 2)), zg.ravel()])], [side_n]
-        wts = [np.full(aa.size, 2 * np.pi * r * 2 * h / aa.size)]
-        for sign in (-1.0, 1.0):
-            if t == mujoco.mjtGeom.mjGEOM_CYLINDER:
-                d = _sunflower_disk(n_cap, r)
-                pts.append(np.column_stack([d, np.full(len(d), sign * h)]))
-                nrm.append(np.broadcast_to([0.0, 0.0, sign], (len(d), 3)))
-                wts.append(np.full(len(d), cap_area / len(d)))
-            else:
-                u = _fibonacci_sphere(2 * n_cap)
-                u = u[u[:, 2] * sign > 0]
-                pts.append(u * r + [0.0, 0.0, sign * h])
-                nrm.append(u)
-                wts.append(np.full(len(u), cap_area / len(u)))
-        return np.vstack(pts), np.vstack(nrm), np.concatenate(wts)
-    if t == mujoco.mjtGeom.mjGEOM_MESH:
-        tri = _mesh_triangles(model, int(model.geom_dataid[g]))
-        cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-        area = 0.5 * np.linalg.norm(cross, axis=1)
-        keep = area > 0
-        tri, cross, area = tri[keep], cross[keep], area[keep]
-        cdf = np.cumsum(area) / area.sum()
-        k = np.arange(n)
-        face = np.searchsorted(cdf, (k + 0.5) / n).clip(0, len(tri) - 1)
-        # R2 low-discrepancy pairs folded into the triangle
-        a = np.mod(0.5 + k * 0.7548776662466927, 1.0)
-        b = np.mod(0.5 + k * 0.5698402909980532, 1.0)
-        fold = a + b > 1
-        a[fold], b[fold] = 1 - a[fold], 1 - b[fold]
-        tr = tri[face]
-        pts = tr[:, 0] + a[:, None] * (tr[:, 1] - tr[:, 0]) + b[:, None] * (tr[:, 2] - tr[:, 0])
-        return pts, cross[face] / (2 * area[face])[:, None], np.full(n, area.sum() / n)
-    raise ValueError(f"no surface sampling for geom type {t} (geom {g})")
+    f = np.asarray(forward, float) / max(float(np.linalg.norm(forward)), 1e-12)
+    hint = np.array([0.0, 0.0, 1.0]) if up_hint is None else np.asarray(up_hint, float)
+    right = np.cross(f, hint)
+    if np.linalg.norm(right) < 1e-6:
+        right = np.cross(f, [1.0, 0.0, 0.0])
+    right /= np.linalg.norm(right)
+    return right, np.cross(right, f), f
 
 
 @dataclass(frozen=True)
@@ -277,10 +154,9 @@ class GroundTruth:
         How the visible fraction is measured: rays from the camera to
         samples on the target's surface (default), or the segmentation pass.
     n_rays : int
-        Surface samples shared out over the target's geoms for the ray
-        method; those buried inside another target geom are dropped
-        (``self.n_rays`` is what is left), and each frame only those facing
-        the camera, about half, are cast.
+        Rays per frame for the ray method: a grid of about this many cells
+        over the target's angular extent, cast at the target alone (its
+        outline) and then, for the cells on the outline, at the whole scene.
     """
 
     def __init__(self, model: mujoco.MjModel, target_body: int, target_geoms: np.ndarray, truth_camera_id: int,
@@ -293,23 +169,17 @@ class GroundTruth:
         self.target_geoms = np.asarray(target_geoms)
         self.visibility = visibility if visibility_size is not None else None
         per_geom, local_geom = [], []
-        self._geom_faces: list[np.ndarray | None] = []  # mesh triangles (F, 3) into each geom's samples
         for g in self.target_geoms:
             verts = None
             if model.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH:
                 mesh = int(model.geom_dataid[g])
                 v0 = int(model.mesh_vertadr[mesh])
                 verts = model.mesh_vert[v0:v0 + int(model.mesh_vertnum[mesh])]
-                f0 = int(model.mesh_faceadr[mesh])
-                self._geom_faces.append(model.mesh_face[f0:f0 + int(model.mesh_facenum[mesh])].copy())
-            else:
-                self._geom_faces.append(None)
             local = geom_surface_points(int(model.geom_type[g]), model.geom_size[g], verts)
             local_geom.append(local)
             rot = np.empty(9)
             mujoco.mju_quat2Mat(rot, model.geom_quat[g])
             per_geom.append(local @ rot.reshape(3, 3).T + model.geom_pos[g])
-        self._geom_slices = np.cumsum([0] + [len(p) for p in per_geom])
         self.points_body = np.vstack(per_geom)  # (N, 3) in the target body frame, moving parts at rest
         # moving parts (limbs, propellers) are posed per frame: keep each sample in its own geom's frame
         self._points_geom = np.vstack(local_geom)
@@ -320,133 +190,178 @@ class GroundTruth:
         self._truth_cam = truth_camera_id
         self._seg = None
         self._seg_size = visibility_size or (160, 120)
-        self._mask = np.zeros((self._seg_size[1], self._seg_size[0]), np.uint8)
         self._init_rays(model, n_rays)
 
     def _init_rays(self, model: mujoco.MjModel, n_rays: int) -> None:
-        """Surface samples in their geoms' frames, weights' inputs and the ray buffers."""
-        areas = [geom_surface_area(model, int(g)) for g in self.target_geoms]
-        shares = [max(k, _MIN_RAYS_PER_GEOM) for k in _split(n_rays, areas)]
-        geom_of, pts, nrm, wts = [], [], [], []
-        for g, k in zip(self.target_geoms, shares):
-            p, n, a = geom_ray_samples(model, int(g), k)
-            geom_of.append(np.full(len(p), g))
-            pts.append(p)
-            nrm.append(n)
-            wts.append(a)
-        ray_geom, local, normal, patch = np.concatenate(geom_of), np.vstack(pts), np.vstack(nrm), np.concatenate(wts)
-        # samples buried inside another of the target's geoms (a cabin top under the roof) are no part of its
-        # outside: they would weigh the parts where geoms overlap more than the rest
-        scratch = mujoco.MjData(model)
-        mujoco.mj_kinematics(model, scratch)
-        rot = scratch.geom_xmat[ray_geom].reshape(-1, 3, 3)
-        world = np.einsum("rij,rj->ri", rot, local) + scratch.geom_xpos[ray_geom]
-        buried = np.zeros(len(world), bool)
-        for g in self.target_geoms:
-            other = ray_geom != g
-            rel = (world[other] - scratch.geom_xpos[g]) @ scratch.geom_xmat[g].reshape(3, 3)
-            buried[np.flatnonzero(other)] |= points_inside_geom(int(model.geom_type[g]), model.geom_size[g], rel)
-        keep = ~buried
-        self._ray_geom = ray_geom[keep]  # (R,) geom of each sample
-        self._ray_local = local[keep]  # (R, 3) geom frame, m
-        self._ray_normal_local = normal[keep]  # (R, 3) geom frame
-        self._ray_area = patch[keep]  # (R,) surface each sample stands for, m^2
-        self.n_rays = len(self._ray_geom)
+        """The ray grid's size and buffers, the geom flags and groups the casts use."""
+        if n_rays < 4:
+            raise ValueError(f"n_rays must be >= 4, got {n_rays}")
+        self.n_rays = int(n_rays)  # rays per frame, at most (the grid over the target's angular extent)
         self._is_target = np.zeros(model.ngeom + 1, bool)  # index -1 (no hit) lands on the spare last entry
         self._is_target[self.target_geoms] = True
+        self._is_mesh = np.append(model.geom_type == mujoco.mjtGeom.mjGEOM_MESH, False)
+        self.znear = float(model.vis.map.znear * model.stat.extent)  # the renderer's near clipping plane, m
         self._geomgroup = np.ones(mujoco.mjNGROUP, np.uint8)
         self._geomgroup[VEHICLE_GROUP] = 0  # the camera's own airframe, hidden from it as in the render
         self._ray_id = np.empty(self.n_rays, np.int32)
         self._ray_dist = np.empty(self.n_rays)
         self._ray_vec = np.empty((self.n_rays, 3))
         self._ray_normal = np.empty((self.n_rays, 3))  # surface normal at each hit
+        self._target_id = np.empty(self.n_rays, np.int32)
+        self._target_dist = np.empty(self.n_rays)
         self._one_normal = np.empty(3)
-        # geoms around the camera are moved to a group no ray sees (the renderer culls their inner faces)
+        # a spare group no ray sees: geoms around the camera are moved there (the renderer culls their inner
+        # faces), and the target alone is moved there for the cast that finds its outline
         self._hidden_group = mujoco.mjNGROUP - 1
         self._geomgroup[self._hidden_group] = 0
-        self._can_hide = not np.any(model.geom_group == self._hidden_group)
+        self._only_hidden = np.zeros(mujoco.mjNGROUP, np.uint8)
+        self._only_hidden[self._hidden_group] = 1
+        if np.any(model.geom_group == self._hidden_group) and self.visibility is not None:
+            raise ValueError(f"visibility needs geom group {self._hidden_group} free (the model uses it)")
         self._model_groups = model.geom_group.copy()
 
-    def _cast(self, data: mujoco.MjData, cam_pos: np.ndarray, n: int, cutoff: float) -> None:
+    def _cast(self, data: mujoco.MjData, cam_pos: np.ndarray, n: int, cutoff: float, forward: np.ndarray) -> None:
         """Cast the first ``n`` rays of ``self._ray_vec`` from ``cam_pos`` into the id and distance buffers.
 
-        A ray that meets the inside of a mesh (a camera within a merged tree canopy) passes on: the
-        renderer culls back faces, so the camera sees through them; it is re-cast from beyond that face.
+        A ray passes what the renderer does not draw, and is re-cast from just
+        beyond it: a mesh face seen from behind (back faces are culled, so a
+        camera inside a merged canopy sees out of it) and any surface nearer
+        than the near clipping plane (depth along ``forward`` under
+        ``self.znear``: a camera a few cm from a canopy's clump sees through it).
         """
         m, vec = self._model, self._ray_vec[:n]
         mujoco.mj_multiRay(m, data, cam_pos, vec.reshape(-1), self._geomgroup, 1, -1,
                            self._ray_id[:n], self._ray_dist[:n], self._ray_normal[:n].reshape(-1), n, cutoff)
         ids, dist = self._ray_id[:n], self._ray_dist[:n]
-        back = np.flatnonzero((ids >= 0) & (np.einsum("ij,ij->i", self._ray_normal[:n], vec) > 0))
-        back = back[m.geom_type[ids[back]] == mujoco.mjtGeom.mjGEOM_MESH]
+        cos = vec @ forward  # depth per metre along each ray
+        near = np.where(cos > 1e-9, self.znear / np.maximum(cos, 1e-9), 0.0)  # distance to the near plane, m
+        undrawn = self._undrawn(ids, dist, np.einsum("ij,ij->i", self._ray_normal[:n], vec), near)
         gid = np.empty(1, np.int32)
-        for r in back:
+        for r in np.flatnonzero(undrawn):
             travelled = float(dist[r])
-            for _ in range(_MAX_HIDDEN):
-                start = cam_pos + (travelled + 1e-4) * vec[r]
-                d = mujoco.mj_ray(m, data, start, vec[r], self._geomgroup, 1, -1, gid, self._one_normal)
+            for _ in range(_MAX_PASSES):
+                travelled = max(travelled + _PASS_STEP_M, float(near[r]))
+                d = mujoco.mj_ray(m, data, cam_pos + travelled * vec[r], vec[r], self._geomgroup, 1, -1, gid,
+                                  self._one_normal)
                 if d < 0:
                     ids[r], dist[r] = -1, -1.0
                     break
-                travelled += 1e-4 + d
+                travelled += d
                 ids[r], dist[r] = gid[0], travelled
-                if m.geom_type[gid[0]] != mujoco.mjtGeom.mjGEOM_MESH or self._one_normal @ vec[r] <= 0:
+                if not self._undrawn(gid, np.array([travelled]), np.array([self._one_normal @ vec[r]]),
+                                     near[r:r + 1])[0]:
                     break
 
-    def ray_samples_world(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
-        """The ray method's target surface samples and their normals, world frame, each (R, 3)."""
-        rot = data.geom_xmat[self._ray_geom].reshape(-1, 3, 3)
-        pts = np.einsum("rij,rj->ri", rot, self._ray_local) + data.geom_xpos[self._ray_geom]
-        return pts, np.einsum("rij,rj->ri", rot, self._ray_normal_local)
+    def _undrawn(self, ids: np.ndarray, dist: np.ndarray, facing: np.ndarray, near: np.ndarray) -> np.ndarray:
+        """(K,) which ray hits on other geoms than the target's the renderer does not draw, bool.
 
-    def ray_visible_fraction(self, data: mujoco.MjData, cam_pos: np.ndarray) -> float:
+        ``facing`` is the hit normal dotted with the ray (> 0: a back face),
+        ``near`` each ray's distance to the near plane, m.
+        """
+        blocker = (ids >= 0) & ~self._is_target[ids]
+        back = (facing > 0) & self._is_mesh[ids]
+        return blocker & (back | (dist < near))
+
+    def ray_grid(self, data: mujoco.MjData, cam_pos: np.ndarray) -> np.ndarray:
+        """Unit directions of a regular grid over the target's angular extent from ``cam_pos``, (K, 3), K <= n_rays.
+
+        The grid lies on the image plane of a view aimed at the target's
+        middle (as the segmentation pass's camera is), cells square, spanning
+        the box of the target's projected outline points: every cell is about
+        the same solid angle, as pixels are.
+        """
+        pts = self.target_points_world(data)
+        right, up, fwd = view_basis(pts.mean(axis=0) - cam_pos)
+        rel = pts - cam_pos
+        depth = np.maximum(rel @ fwd, 1e-6)
+        tx = np.clip(rel @ right / depth, -_MAX_TAN, _MAX_TAN)
+        ty = np.clip(rel @ up / depth, -_MAX_TAN, _MAX_TAN)
+        x0, x1, y0, y1 = tx.min(), tx.max(), ty.min(), ty.max()
+        aspect = max(x1 - x0, 1e-9) / max(y1 - y0, 1e-9)
+        ny = int(np.clip(round(np.sqrt(self.n_rays / aspect)), 1, self.n_rays))
+        nx = max(self.n_rays // ny, 1)
+        u = x0 + (np.arange(nx) + 0.5) / nx * (x1 - x0)
+        v = y0 + (np.arange(ny) + 0.5) / ny * (y1 - y0)
+        vec = fwd + np.repeat(u, ny)[:, None] * right + np.tile(v, nx)[:, None] * up
+        return vec / np.linalg.norm(vec, axis=1, keepdims=True)
+
+    def ray_visible_fraction(self, data: mujoco.MjData, cam_pos: np.ndarray,
+                             cam_forward: np.ndarray | None = None) -> float:
         """Visible fraction of the target by ray casting (``mj_multiRay``) from ``cam_pos``.
 
-        Rays go to the surface samples that face the camera. A sample is
-        visible when its ray first hits one of the target's own geoms, hits
-        nothing, or hits something only at or beyond the sample. Each sample
-        is weighted by its surface patch times the cosine between its normal
-        and the ray, i.e. by its projected area (solid angle times distance
-        squared), so the fraction estimates visible over outline area, as the
-        segmentation pass does in pixels.
+        Rays go through a grid over the target's angular extent
+        (:meth:`ray_grid`). Cast at the target alone, those that meet it are
+        its outline, each met at the target's nearest surface there; cast at
+        the whole scene, such a ray is blocked when it first meets something
+        else before that surface. The fraction is the unblocked share of the
+        outline rays: visible over outline area, as the segmentation pass
+        counts pixels. What the renderer does not draw does not block: mesh
+        back faces, surfaces nearer than the near plane, primitive geoms
+        around the camera.
+
+        Parameters
+        ----------
+        data : MjData
+        cam_pos : ndarray, shape (3,)
+            Camera position, world frame, m.
+        cam_forward : ndarray, shape (3,), optional
+            The camera's optical axis (unit), which places the near plane;
+            default: towards the target, as the segmentation pass aims.
         """
-        pts, normals = self.ray_samples_world(data)
         cam_pos = np.asarray(cam_pos, float)
-        vec = pts - cam_pos
-        reach = np.linalg.norm(vec, axis=1)
-        vec /= np.maximum(reach, 1e-9)[:, None]
-        facing = -np.einsum("rj,rj->r", normals, vec)
-        front = np.flatnonzero(facing > 0)
-        weight = facing * self._ray_area
-        if len(front) == 0:
+        vec = self.ray_grid(data, cam_pos)
+        if cam_forward is None:
+            cam_forward = self.target_points_world(data).mean(axis=0) - cam_pos
+        forward = np.asarray(cam_forward, float) / max(float(np.linalg.norm(cam_forward)), 1e-12)
+        outline = self._outline(data, cam_pos, vec)
+        n = len(outline)
+        if n == 0:
             return 0.0
-        n = len(front)
-        self._ray_vec[:n] = vec[front]
-        reach = reach[front]
-        weight = weight[front] / reach ** 2  # projected area -> solid angle, what pixels measure
-        cutoff = float(reach.max()) + 1.0
-        self._cast(data, cam_pos, n, cutoff)
+        self._ray_vec[:n] = vec[outline]
+        surface = self._target_dist[outline]
+        cutoff = float(surface.max()) + 1.0
+        self._cast(data, cam_pos, n, cutoff, forward)
         hit = self._ray_id[:n]
         blocker = (hit >= 0) & ~self._is_target[hit]
-        # a camera inside a geom (a tree canopy it flies through) sees through it: the renderer culls the
-        # inner faces, so the truth must ignore that geom too (several canopies can overlap there)
+        # a camera inside a primitive geom (a canopy it flies through) sees through it: the renderer culls the
+        # inner faces, so the truth must ignore that geom too (several canopies can overlap there); meshes are
+        # seen through face by face in _cast, since one merged mesh holds every canopy of the town
         hidden: list[int] = []
         groups = self._model.geom_group
         try:
             for _ in range(_MAX_HIDDEN):
                 around = [int(g) for g in np.unique(hit[blocker]) if self._contains(data, int(g), cam_pos)]
-                if not around or not self._can_hide:
+                if not around:
                     break
                 hidden += around
                 groups[around] = self._hidden_group
-                self._cast(data, cam_pos, n, cutoff)
+                self._cast(data, cam_pos, n, cutoff, forward)
                 blocker = (hit >= 0) & ~self._is_target[hit]
         finally:
             groups[hidden] = self._model_groups[hidden]
-        blocked = blocker & (self._ray_dist[:n] < reach * (1 - _RAY_SLACK_REL) - _RAY_SLACK_M)
-        return float(weight[~blocked].sum() / weight.sum())
+        blocked = blocker & (self._ray_dist[:n] < surface * (1 - _RAY_SLACK_REL) - _RAY_SLACK_M)
+        return float(1.0 - np.count_nonzero(blocked) / n)
+
+    def _outline(self, data: mujoco.MjData, cam_pos: np.ndarray, vec: np.ndarray) -> np.ndarray:
+        """Indices of the rays ``vec`` (K, 3) that meet the target, cast at it alone; distances in ``_target_dist``.
+
+        The target's geoms are moved, for this cast only, into the group no
+        other ray sees, and the cast sees that group alone.
+        """
+        k = len(vec)
+        groups = self._model.geom_group
+        try:
+            groups[self.target_geoms] = self._hidden_group
+            mujoco.mj_multiRay(self._model, data, cam_pos, np.ascontiguousarray(vec).reshape(-1), self._only_hidden,
+                               1, -1, self._target_id[:k], self._target_dist[:k], None, k, 1e10)
+        finally:
+            groups[self.target_geoms] = self._model_groups[self.target_geoms]
+        return np.flatnonzero(self._target_id[:k] >= 0)
 
     def _contains(self, data: mujoco.MjData, g: int, point: np.ndarray) -> bool:
+        """Whether primitive geom ``g`` encloses ``point`` (meshes: False, see :meth:`_cast`)."""
+        if self._is_mesh[g]:
+            return False
         rel = (point - data.geom_xpos[g]) @ data.geom_xmat[g].reshape(3, 3)
         return bool(points_inside_geom(int(self._model.geom_type[g]), self._model.geom_size[g], rel, tol=0.0)[0])
 
@@ -482,7 +397,7 @@ class GroundTruth:
             if not np.isfinite(box).all():
                 vis = 0.0
             elif self.visibility == "rays":
-                vis = self.ray_visible_fraction(data, cam_pos)
+                vis = self.ray_visible_fraction(data, cam_pos, -cam_rot[:, 2])  # MuJoCo cameras look along -z
             else:
                 vis = self.segmentation_visible_fraction(data, cam_pos, cam_rot)
         return FrameTruth(box=box, box_unclipped=raw, in_frame=in_frame, visible_fraction=vis,
@@ -513,33 +428,31 @@ class GroundTruth:
     def segmentation_visible_fraction(self, data: mujoco.MjData, cam_pos: np.ndarray, cam_rot: np.ndarray) -> float:
         """Visible fraction from a low-resolution segmentation pass through the spare camera.
 
-        Target pixels over the pixels of the target's projected outline
-        (the union of its geoms' convex hulls). The renderer is made on
-        first use, so ray-only runs never pay for its GL context.
+        Target pixels of the scene over target pixels of the target rendered
+        alone (its outline, drawn by the same rasteriser, so the two counts
+        share their edge pixels). The renderer is made on first use, so
+        ray-only runs never pay for its GL context.
         """
         if self._seg is None:
             w, h = self._seg_size
             self._seg = CameraRenderer(self._model, self._truth_cam, w, h, segmentation=True)
-        pts_world = self.target_points_world(data)
-        K, rot = self._aim_truth_camera(data, pts_world, cam_pos, cam_rot)
-        seg = self._seg.render(data)
-        hit = (seg[..., 1] == _GEOM) & np.isin(seg[..., 0], self.target_geoms)
-        visible = int(np.count_nonzero(hit))
-        uv, depth = project(pts_world, cam_pos, rot, K)
-        mask = self._mask
-        mask[:] = 0
-        for a, b, faces in zip(self._geom_slices[:-1], self._geom_slices[1:], self._geom_faces):
-            if np.all(depth[a:b] > 0.05):
-                px = np.round(uv[a:b] * 16).astype(np.int32)
-                if faces is None:
-                    cv2.fillConvexPoly(mask, cv2.convexHull(px), 1, shift=4)
-                else:  # a mesh can be concave (a car's cabin over its bonnet): fill its own triangles
-                    for tri in px[faces]:
-                        cv2.fillConvexPoly(mask, tri, 1, shift=4)
-        expected = int(np.count_nonzero(mask))
+        self._aim_truth_camera(data, self.target_points_world(data), cam_pos, cam_rot)
+        visible = self._target_pixels(self._seg.render(data))
+        groups, option = self._model.geom_group, self._seg.option
+        shown = option.geomgroup.copy()
+        try:
+            groups[self.target_geoms] = self._hidden_group
+            option.geomgroup[:] = self._only_hidden
+            expected = self._target_pixels(self._seg.render(data))
+        finally:
+            groups[self.target_geoms] = self._model_groups[self.target_geoms]
+            option.geomgroup[:] = shown
         if expected == 0:
             return 0.0 if visible == 0 else 1.0
         return float(min(visible / expected, 1.0))
+
+    def _target_pixels(self, seg: np.ndarray) -> int:
+        return int(np.count_nonzero((seg[..., 1] == _GEOM) & np.isin(seg[..., 0], self.target_geoms)))
 
     def close(self) -> None:
         if self._seg is not None:

@@ -47,7 +47,7 @@ def test_export_writes_nan_for_hidden_frames_and_bench_skips_them(tmp_path, monk
 
     # every third frame the target is hidden (5 % visible), one frame is at the threshold exactly
     fractions = iter([1.0, 0.05, 0.8, VISIBLE_MIN, 0.05, 0.9, 1.0, 0.05, 0.6, 1.0, 0.05, 1.0])
-    monkeypatch.setattr(GroundTruth, "ray_visible_fraction", lambda self, data, cam_pos: next(fractions))
+    monkeypatch.setattr(GroundTruth, "ray_visible_fraction", lambda self, data, cam_pos, *forward: next(fractions))
     cfg = load_scene("chase_car", _SMALL)
     res = export_sequence(cfg, tmp_path, frames=12)
     assert res.complete and res.frames == 12 and res.hidden == 4

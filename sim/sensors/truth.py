@@ -14,7 +14,7 @@ from ..world.trajectory import TargetState
 
 _RING = 16  # samples around round geoms
 _GEOM = int(mujoco.mjtObj.mjOBJ_GEOM)  # plain int: comparing arrays with the enum object is slow
-VISIBILITY_RAYS = 384  # rays per frame: a grid over the target's angular extent
+VISIBILITY_RAYS = 256  # rays per frame at most: a grid over the target's angular extent
 # a hit this close before the target's surface (met by the same ray, cast at the target alone) is that surface:
 # only rounding, since both casts meet the same triangle; a car touching the target is in front of it
 _RAY_SLACK_M = 1e-5  # m
@@ -270,7 +270,9 @@ class GroundTruth:
         the box of the target's projected outline points: every cell is about
         the same solid angle, as pixels are.
         """
-        pts = self.target_points_world(data)
+        return self._grid(self.target_points_world(data), np.asarray(cam_pos, float))
+
+    def _grid(self, pts: np.ndarray, cam_pos: np.ndarray) -> np.ndarray:
         right, up, fwd = view_basis(pts.mean(axis=0) - cam_pos)
         rel = pts - cam_pos
         depth = np.maximum(rel @ fwd, 1e-6)
@@ -290,11 +292,11 @@ class GroundTruth:
         """Visible fraction of the target by ray casting (``mj_multiRay``) from ``cam_pos``.
 
         Rays go through a grid over the target's angular extent
-        (:meth:`ray_grid`). Cast at the target alone, those that meet it are
-        its outline, each met at the target's nearest surface there; cast at
-        the whole scene, such a ray is blocked when it first meets something
-        else before that surface. The fraction is the unblocked share of the
-        outline rays: visible over outline area, as the segmentation pass
+        (:meth:`ray_grid`) and are cast at the scene. Those whose first hit
+        is the target are on its outline and visible; the others are cast
+        again at the target alone: those that meet it are on the outline too,
+        hidden by what they met first. The fraction is the visible share of
+        the outline rays: visible over outline area, as the segmentation pass
         counts pixels. What the renderer does not draw does not block: mesh
         back faces, surfaces nearer than the near plane, primitive geoms
         around the camera.
@@ -309,17 +311,14 @@ class GroundTruth:
             default: towards the target, as the segmentation pass aims.
         """
         cam_pos = np.asarray(cam_pos, float)
-        vec = self.ray_grid(data, cam_pos)
+        pts = self.target_points_world(data)
+        vec = self._grid(pts, cam_pos)
         if cam_forward is None:
-            cam_forward = self.target_points_world(data).mean(axis=0) - cam_pos
+            cam_forward = pts.mean(axis=0) - cam_pos
         forward = np.asarray(cam_forward, float) / max(float(np.linalg.norm(cam_forward)), 1e-12)
-        outline = self._outline(data, cam_pos, vec)
-        n = len(outline)
-        if n == 0:
-            return 0.0
-        self._ray_vec[:n] = vec[outline]
-        surface = self._target_dist[outline]
-        cutoff = float(surface.max()) + 1.0
+        n = len(vec)
+        self._ray_vec[:n] = vec
+        cutoff = float(np.linalg.norm(pts - cam_pos, axis=1).max()) + 1.0
         self._cast(data, cam_pos, n, cutoff, forward)
         hit = self._ray_id[:n]
         blocker = (hit >= 0) & ~self._is_target[hit]
@@ -339,16 +338,27 @@ class GroundTruth:
                 blocker = (hit >= 0) & ~self._is_target[hit]
         finally:
             groups[hidden] = self._model_groups[hidden]
-        blocked = blocker & (self._ray_dist[:n] < surface * (1 - _RAY_SLACK_REL) - _RAY_SLACK_M)
-        return float(1.0 - np.count_nonzero(blocked) / n)
+        seen = int(np.count_nonzero((hit >= 0) & ~blocker))  # first hit the target: on the outline, visible
+        rest = np.flatnonzero(~((hit >= 0) & ~blocker))
+        behind = self._target_hits(data, cam_pos, vec[rest])  # (len(rest),) distance to the target, -1: misses it
+        on_outline = behind >= 0
+        # met first something else, clearly before the target: hidden (a car touching it is in front of it)
+        before = self._ray_dist[rest] < behind * (1 - _RAY_SLACK_REL) - _RAY_SLACK_M
+        hidden_rays = blocker[rest] & on_outline & before
+        outline = seen + int(np.count_nonzero(on_outline))
+        if outline == 0:
+            return 0.0
+        return float(1.0 - np.count_nonzero(hidden_rays) / outline)
 
-    def _outline(self, data: mujoco.MjData, cam_pos: np.ndarray, vec: np.ndarray) -> np.ndarray:
-        """Indices of the rays ``vec`` (K, 3) that meet the target, cast at it alone; distances in ``_target_dist``.
+    def _target_hits(self, data: mujoco.MjData, cam_pos: np.ndarray, vec: np.ndarray) -> np.ndarray:
+        """(K,) distance along each ray ``vec`` (K, 3) to the target cast alone, m; -1 where it misses the target.
 
         The target's geoms are moved, for this cast only, into the group no
         other ray sees, and the cast sees that group alone.
         """
         k = len(vec)
+        if k == 0:
+            return np.zeros(0)
         groups = self._model.geom_group
         try:
             groups[self.target_geoms] = self._hidden_group
@@ -356,7 +366,7 @@ class GroundTruth:
                                1, -1, self._target_id[:k], self._target_dist[:k], None, k, 1e10)
         finally:
             groups[self.target_geoms] = self._model_groups[self.target_geoms]
-        return np.flatnonzero(self._target_id[:k] >= 0)
+        return np.where(self._target_id[:k] >= 0, self._target_dist[:k], -1.0)
 
     def _contains(self, data: mujoco.MjData, g: int, point: np.ndarray) -> bool:
         """Whether primitive geom ``g`` encloses ``point`` (meshes: False, see :meth:`_cast`)."""

@@ -36,7 +36,7 @@ def test_rays_agree_with_segmentation(scene, seed, step_s):
     diff = np.abs(rays - seg)
     if scene == "occlusion" or seed == 2:  # the run must hold real occlusions for the agreement to mean anything
         assert np.sum(seg < 0.8) >= 5 and seg.min() < 0.1, np.round(seg, 2)
-    # measured (issue 17): max 0.008-0.018, mean <= 0.003 over these six runs
+    # measured (issue 17, 256 rays): max 0.016-0.033, mean <= 0.004; surface samples (before) reached 0.11
     assert diff.max() <= 0.05, (diff.max(), step_s * np.argmax(diff))
     assert diff.mean() < 0.01
 
@@ -62,7 +62,8 @@ def test_a_camera_inside_a_town_canopy_sees_out_of_it_as_the_renderer_does(seed)
         pos = np.array([*tree.center, inside[0]])
         look = target - pos
         rot = np.column_stack(view_basis(look)[:2] + (-look / np.linalg.norm(look),))
-        ray, seg = truth.ray_visible_fraction(world.data, pos), truth.segmentation_visible_fraction(world.data, pos, rot)
+        ray = truth.ray_visible_fraction(world.data, pos)
+        seg = truth.segmentation_visible_fraction(world.data, pos, rot)
         looked.append((ray, seg))
         assert abs(ray - seg) <= 0.05, (tree, ray, seg)
     truth.close()
@@ -170,7 +171,8 @@ def test_the_ray_grid_spans_the_target_and_its_outline_rays_meet_it(target, shar
     slope = np.abs(vec[:, 1:] / vec[:, :1])  # the target (+-1 m at 10 m) seen along x: within the 1.1/9 cone
     assert slope.max() <= 1.0 / 9.0 + 1e-9
     # a square grid over the outline's box: a sphere fills pi/4 of it, a box seen face on all of it
-    assert len(truth._outline(data, np.zeros(3), vec)) / len(vec) == pytest.approx(share, abs=0.06)
+    outline = np.count_nonzero(truth._target_hits(data, np.zeros(3), vec) >= 0)
+    assert outline / len(vec) == pytest.approx(share, abs=0.06)
 
 
 def test_ground_truth_refuses_an_unknown_visibility_method(small_scene):

@@ -53,9 +53,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     observer = None
     if args.rrd:
         import sim  # noqa: F401
-        from sim.rerun_log import BenchLogger, RerunSinks
+        from sim.rerun.bench_logger import BenchLogger
+        from sim.rerun.sinks import RerunSinks
+        from sim.rerun.video import VideoOptions
 
-        observer = BenchLogger(RerunSinks(rrd_path=Path(args.rrd)), args.trackers)
+        observer = BenchLogger(RerunSinks(rrd_path=Path(args.rrd)), args.trackers, VideoOptions(codec=args.image_codec))
     metrics = run_benchmark(sequences, args.trackers, out, cn_table=cn, show_progress=not args.quiet,
                             title=Path(data).resolve().name, observer=observer)
     print(f"\nmean over {len(sequences)} sequences (written to {out}):")
@@ -332,6 +334,7 @@ def _fly(args: argparse.Namespace, cfg, out: Path, rrd: Path | None, stop: StopS
     from tqdm import tqdm
 
     from sim.loop.runner import ClosedLoop, RunOptions, write_summary
+    from sim.rerun.rrd_file import LogWriteError
     from tracker.errors import TrackerInputError
 
     options = RunOptions(tracker=args.tracker, duration_s=args.duration, realtime=args.realtime,
@@ -344,11 +347,13 @@ def _fly(args: argparse.Namespace, cfg, out: Path, rrd: Path | None, stop: StopS
         print("uavtrack run: interrupted while building the scene; nothing was simulated", file=sys.stderr)
         return stop.exit_code
     stop.attach(loop)  # a signal that came during construction stops the run before its first frame
+    logger = None
     if rrd is not None or args.spawn or args.connect or args.serve_web:
-        from sim.rerun_log import RerunLogger, RerunSinks
+        from sim.rerun.loop_logger import RerunLogger, RerunLogOptions, RerunSinks, VideoOptions
 
-        loop.observer = RerunLogger(loop, RerunSinks(rrd_path=rrd, spawn=args.spawn, connect_url=args.connect,
-                                                     serve_web=args.serve_web))
+        logger = loop.observer = RerunLogger(loop, RerunSinks(rrd_path=rrd, spawn=args.spawn, connect_url=args.connect,
+                                                              serve_web=args.serve_web),
+                                             RerunLogOptions(video=VideoOptions(codec=args.image_codec)))
         if args.serve_web:
             print("web viewer: http://127.0.0.1:9090/?url=rerun%2Bhttp%3A%2F%2F127.0.0.1%3A9876%2Fproxy", flush=True)
     duration = args.duration if args.duration is not None else cfg.duration_s
@@ -370,7 +375,10 @@ def _fly(args: argparse.Namespace, cfg, out: Path, rrd: Path | None, stop: StopS
                 if frame == 0 else ""
             raise CLIError(f"{scene_path}: frame {frame} (t = {frame / cfg.rates.camera_hz:.3f} s): "
                            f"tracker {args.tracker}: {exc}{hint}") from None
-    summary = write_summary(record, out)
+        except LogWriteError as exc:  # the log's disk is full: the run ends there, with its summary
+            record = loop.record
+            record.error = f"{exc.filename}: {exc.strerror}"
+    summary = write_summary(record, out, extra={"rerun_log": logger.report()} if logger is not None else None)
     tr, cl, rt = summary["tracking"], summary["closed_loop"], summary["runtime"]
 
     def fmt(v, spec):
@@ -401,7 +409,13 @@ def _fly(args: argparse.Namespace, cfg, out: Path, rrd: Path | None, stop: StopS
     return 0
 
 
+CODEC_HELP = ("how the rerun log stores the camera frames: av1 (default; small, opens in both rerun viewers), "
+              "h264 (as small; the native viewer needs ffmpeg) or jpeg (5x larger; no decoder needed)")
+
+
 def build_parser() -> argparse.ArgumentParser:
+    from sim.rerun.video import IMAGE_CODECS
+
     parser = argparse.ArgumentParser(prog="uavtrack", description="UAV closed-loop visual tracking testbed")
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -413,6 +427,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--cn-table", help="Color Names .npy (default $UAVTRACK_CN_TABLE or the user cache)")
     bench.add_argument("--quiet", action="store_true", help="no progress bars")
     bench.add_argument("--rrd", help="also log frames, boxes, response maps and PSRM to this rerun file")
+    bench.add_argument("--image-codec", choices=IMAGE_CODECS, default="av1", help=CODEC_HELP)
     bench.set_defaults(func=_cmd_bench)
 
     run = sub.add_parser("run", help="fly a scene in closed loop with a tracker")
@@ -432,6 +447,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--spawn", action="store_true", help="open a rerun viewer and stream to it")
     run.add_argument("--connect", metavar="URL", help="stream to a running rerun viewer, e.g. rerun+http://127.0.0.1:9876/proxy")
     run.add_argument("--serve-web", action="store_true", help="serve the rerun web viewer on localhost and print its URL")
+    run.add_argument("--image-codec", choices=IMAGE_CODECS, default="av1", help=CODEC_HELP)
     run.add_argument("--cn-table", help="Color Names .npy (default $UAVTRACK_CN_TABLE or the user cache)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(func=_cmd_run)

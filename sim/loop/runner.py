@@ -321,10 +321,14 @@ class ClosedLoop:
             self.capture.on_physics_step(t)
 
 
-def write_summary(rec: RunRecord, out_dir: Path) -> dict:
-    """Write ``summary.json`` atomically (frames were streamed to ``frames.csv`` during the run); returns it."""
+def write_summary(rec: RunRecord, out_dir: Path, extra: dict | None = None) -> dict:
+    """Write ``summary.json`` atomically (frames were streamed to ``frames.csv`` during the run); returns it.
+
+    ``extra`` holds further top-level sections (the CLI adds ``rerun_log``: what the log holds).
+    """
     out_dir.mkdir(parents=True, exist_ok=True)
     summary = rec.summary()
+    summary.update(extra or {})
     summary["versions"] = _versions()
     tmp = out_dir / "summary.json.tmp"
     tmp.write_text(json.dumps(summary, indent=1))

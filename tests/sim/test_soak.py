@@ -18,7 +18,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from sim.rerun_log import RerunLogger, RerunSinks  # first: it configures rerun's allocator before rerun loads
+from sim.rerun.loop_logger import RerunLogger, RerunSinks
 import rerun.chunk as rrc  # noqa: E402,I001
 
 from benchmarks.memory import rss_bytes, theil_sen_slope  # noqa: E402

@@ -7,8 +7,9 @@ columnar chunk per ``block_frames`` frames (one ``rr.log`` costs ~0.1 ms;
 a frame has fifteen of them); the camera frame is encoded and logged by
 :class:`sim.rerun.video.FrameEncoder` on its own thread. Nothing per frame
 is kept once its block is sent, so memory stays flat and the log grows
-linearly (``tests/sim/test_soak.py``). Each block also starts a flush, so a
-log cut by SIGKILL ends at most a block (one keyframe interval) early.
+linearly (``tests/sim/test_soak.py``). rerun's batcher writes to a file
+every :data:`sim.rerun.sinks.BATCH_SECONDS_FILE`, so a log cut by SIGKILL
+ends at most that much wall time early.
 """
 
 from __future__ import annotations
@@ -283,7 +284,6 @@ class RerunLogger:
             except LogWriteError as exc:
                 self._failure = LogWriteError(exc.errno, f"{exc.strerror}; the log ends near frame {k}", exc.filename)
                 raise self._failure from None
-            self.rec.flush(timeout_sec=0.0)  # starts writing the block out; a SIGKILL loses at most the next
 
     @property
     def encoder_cpu_s(self) -> float:

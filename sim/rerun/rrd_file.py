@@ -18,14 +18,24 @@ and the space left is there for the run's other files.
 from __future__ import annotations
 
 import errno
+import fcntl
 import os
+import select
 import shutil
+import struct
+import termios
 import threading
+import time
 from pathlib import Path
 
 MIN_FREE_BYTES = 4 * 2**20  # what the log leaves free on its file system: its last block, footer, the run's summary
 _READ_BYTES = 1 << 20
 _PIPE_BYTES = 1 << 20  # pipe capacity asked for (Linux): fewer wake-ups of the drain thread
+
+
+def _pipe_bytes(fd: int) -> int:
+    """Bytes waiting in a pipe (FIONREAD)."""
+    return struct.unpack("i", fcntl.ioctl(fd, termios.FIONREAD, b"\0\0\0\0"))[0]
 
 
 class LogWriteError(OSError):
@@ -60,11 +70,10 @@ class RrdFile:
             raise
         self._read_fd, self._write_fd = os.pipe()
         try:
-            import fcntl
-
             fcntl.fcntl(self._write_fd, fcntl.F_SETPIPE_SZ, _PIPE_BYTES)
-        except (ImportError, AttributeError, OSError):
-            pass  # the default capacity only costs wake-ups
+        except (AttributeError, OSError):
+            pass  # (not Linux) the default capacity only costs wake-ups
+        self._lock = threading.Lock()
         self._thread = threading.Thread(target=self._drain, name="rrd-writer", daemon=True)
         self._thread.start()
 
@@ -104,12 +113,26 @@ class RrdFile:
             raise LogWriteError(errno.ENOSPC, f"{free / 1e6:.1f} MB left on its file system, under the "
                                 f"{self.min_free_bytes / 1e6:.1f} MB the log leaves free", str(self.path))
 
+    def sync(self, timeout_s: float = 30.0) -> None:
+        """Wait until every byte rerun put into the pipe so far is in the file (or discarded after an error)."""
+        deadline = time.monotonic() + timeout_s
+        while self._thread.is_alive() and time.monotonic() < deadline:
+            with self._lock:  # the drain reads and writes under the lock: holding it, nothing is in its hands
+                if _pipe_bytes(self._read_fd) == 0:
+                    return
+            time.sleep(0.002)
+
     def _drain(self) -> None:
         """Copy the pipe into the file until every writer has let go; after a failed write, read and discard."""
         try:
-            while chunk := os.read(self._read_fd, _READ_BYTES):
-                if self.error is None:
-                    self._write(memoryview(chunk))
+            while True:
+                select.select([self._read_fd], [], [])
+                with self._lock:
+                    chunk = os.read(self._read_fd, _READ_BYTES)
+                    if not chunk:
+                        break
+                    if self.error is None:
+                        self._write(memoryview(chunk))
         except OSError as exc:  # reading a pipe does not fail; if it does, say so rather than stop silently
             self._fail(exc)
         finally:

@@ -58,11 +58,14 @@ def _log_mesh(rec: "rr.RecordingStream", model, data, g: int) -> None:
         return  # semi-transparent overlays (shadows) and the emissive sky dome would hide the 3-D view
     t0 = model.mesh_texcoordadr[mesh]
     tex = int(model.mat_texid[mat, 1]) if mat >= 0 else -1
-    if t0 >= 0 and tex >= 0:  # texture coordinates are indexed per face corner: unroll the corners
+    if t0 >= 0 and tex >= 0:
+        # texture coordinates are indexed per face corner: one vertex per distinct (position, uv) corner
         uv = model.mesh_texcoord[t0:t0 + model.mesh_texcoordnum[mesh]][model.mesh_facetexcoord[f0:f0 + nf]].reshape(-1, 2)
-        rec.log(f"{paths.STATIC}/{name}", rr.Mesh3D(vertex_positions=verts[faces].reshape(-1, 3),
-                                                    triangle_indices=np.arange(3 * nf).reshape(-1, 3),
-                                                    vertex_texcoords=uv, albedo_texture=_texture(model, tex)),
+        corners = np.concatenate([verts[faces].reshape(-1, 3), uv], axis=1).astype(np.float32)
+        vertices, index = np.unique(corners, axis=0, return_inverse=True)
+        rec.log(f"{paths.STATIC}/{name}", rr.Mesh3D(vertex_positions=vertices[:, :3], vertex_texcoords=vertices[:, 3:],
+                                                    triangle_indices=index.reshape(-1, 3).astype(np.uint32),
+                                                    albedo_texture=_texture(model, tex)),
                 static=True)
     else:
         rec.log(f"{paths.STATIC}/{name}", rr.Mesh3D(vertex_positions=verts, triangle_indices=faces,

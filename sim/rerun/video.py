@@ -91,7 +91,8 @@ def map_image(values: np.ndarray) -> "rr.EncodedImage":
     import rerun as rr
 
     bgr = cv2.cvtColor(paths.colormap(values), cv2.COLOR_RGB2BGR)
-    return rr.EncodedImage(contents=jpeg_bytes(bgr, MAP_JPEG_QUALITY), media_type="image/jpeg")
+    # optimised Huffman tables: a 50x50 map takes ~670 bytes instead of ~990 (the tables dominate so small a JPEG)
+    return rr.EncodedImage(contents=jpeg_bytes(bgr, MAP_JPEG_QUALITY, optimize=True), media_type="image/jpeg")
 
 
 class VideoEncoder:
@@ -319,3 +320,63 @@ class FrameEncoder(threading.Thread):
         self._at(k, t)
         for path, m in maps:
             self.rec.log(path, map_image(m))
+
+
+def read_logged_frames(rrd_path, entity: str = paths.IMAGE, wanted=None) -> dict[int, np.ndarray]:
+    """Decode the frames a log holds under ``entity`` back to BGR (PyAV for video, OpenCV for JPEG).
+
+    Parameters
+    ----------
+    rrd_path : path-like
+    entity : str
+        The image entity (the closed loop's camera image by default).
+    wanted : collection of int, optional
+        Frame indices to return (video is still decoded from the start);
+        all when None.
+
+    Returns
+    -------
+    dict
+        frame index -> (H, W, 3) uint8 BGR, in frame order.
+    """
+    import rerun.chunk as rrc
+
+    entity = "/" + entity.lstrip("/")
+    codec, samples, jpegs = None, [], []
+    for chunk in rrc.RrdReader(str(rrd_path)).store().stream():
+        if chunk.entity_path != entity:
+            continue
+        batch = chunk.to_record_batch()
+        names = batch.schema.names
+        if "VideoStream:codec" in names:
+            codec = batch.column("VideoStream:codec").to_pylist()[0][0]
+        if "VideoStream:sample" in names:
+            blobs = batch.column("VideoStream:sample").flatten()
+            samples += [(k, blobs[i].values.to_numpy().tobytes())
+                        for i, k in enumerate(batch.column("frame").to_pylist())]
+        if "EncodedImage:blob" in names:
+            blobs = batch.column("EncodedImage:blob").flatten()
+            jpegs += [(k, blobs[i]) for i, k in enumerate(batch.column("frame").to_pylist())]
+    keep = (lambda k: True) if wanted is None else set(wanted).__contains__
+    out: dict[int, np.ndarray] = {}
+    if jpegs:
+        for k, blob in sorted(jpegs, key=lambda kb: kb[0]):
+            if keep(k):
+                out[k] = cv2.imdecode(blob.values.to_numpy(), cv2.IMREAD_COLOR)
+        return out
+    if not samples:
+        return out
+    import av
+    import rerun as rr
+
+    decoder = av.CodecContext.create("libdav1d" if codec == rr.VideoCodec.AV1.value else "h264", "r")
+    decoded = []
+    for k, data in sorted(samples, key=lambda ks: ks[0]):
+        packet = av.Packet(data)
+        packet.pts = k  # the frame index travels with the sample through the decoder
+        decoded += decoder.decode(packet)
+    decoded += decoder.decode(None)
+    for frame in decoded:
+        if keep(frame.pts):
+            out[int(frame.pts)] = frame.to_ndarray(format="bgr24")
+    return dict(sorted(out.items()))

@@ -136,7 +136,9 @@ class VideoEncoder:
         elif codec == "h264":
             ctx = av.CodecContext.create("libx264", "w")
             ctx.thread_count = 1  # the loop owns the other core
-            ctx.options = {"preset": "veryfast", "tune": "zerolatency", "crf": str(options.h264_crf)}
+            # scenecut=0: keyframes only on the interval (a moving pattern would otherwise start them every few frames)
+            ctx.options = {"preset": "veryfast", "tune": "zerolatency", "crf": str(options.h264_crf),
+                           "x264-params": "scenecut=0"}
         else:
             raise ValueError(f"VideoEncoder: {codec!r} is not a video codec")
         ctx.width, ctx.height, ctx.pix_fmt = self.width, self.height, "yuv420p"

@@ -6,11 +6,15 @@ import signal
 import subprocess
 import sys
 
+import cv2
 import numpy as np
 import pytest
+import rerun.chunk as rrc
 
-from sim.rerun_log import RerunLogOptions  # first: it configures rerun's allocator before rerun loads
-import rerun.chunk as rrc  # noqa: E402,I001
+from benchmarks.logging_cost import psnr
+
+from sim.rerun import paths
+from sim.rerun.loop_logger import RerunLogOptions
 
 from .child_progress import Child
 
@@ -103,17 +107,30 @@ def test_entity_tree_and_blueprint(logged_run):
     assert ranged == {"/world/trails/uav", "/world/trails/target"}  # trails accumulate their segments
 
 
+def test_the_summary_says_what_the_log_holds(logged_run):
+    summary = json.loads((logged_run / "summary.json").read_text())
+    log = summary["rerun_log"]
+    assert log["image_codec"] == log["requested_codec"] == "av1" and log["codec_fallback"] is None
+    assert log["frames"] == summary["frames"] == log["frames_logged"] + log["frames_dropped"]
+    assert log["bytes"] == (logged_run / "run.rrd").stat().st_size and log["error"] is None
+    _, statics, _ = read_rrd(logged_run / "run.rrd")
+    assert IMAGE in statics  # the VideoStream's codec, logged once
+
+
 def test_one_image_per_frame_and_boxes_on_every_frame(logged_run):
     rrd = logged_run / "run.rrd"
     frames, _, _ = read_rrd(rrd)
     summary = json.loads((logged_run / "summary.json").read_text())
     n = summary["frames"]
-    assert frames[IMAGE] == list(range(n))
+    dropped = summary["rerun_log"]["frames_dropped"]
+    assert dropped <= n // 10  # the encoder keeps up with a rendering loop (it may drop a few on a loaded machine)
+    assert len(frames[IMAGE]) == n - dropped and set(frames[IMAGE]) <= set(range(n))
     assert frames[f"{IMAGE}/truth"] == list(range(n))  # the target is always in view here
     assert frames[f"{IMAGE}/track"] == list(range(n))  # no track loss in this run
     # maps thinned to every MAP_EVERY frames from the first response (none on the init frame)
     every = RerunLogOptions().map_every
-    assert frames["/tracker/response"] == list(range(1, n, every))
+    assert set(frames["/tracker/response"]) <= set(range(1, n, every))  # left out only while the encoder is behind
+    assert len(frames["/tracker/response"]) >= len(range(1, n, every)) - dropped
     # one box per frame, in image pixels: the logged centre is the 1-based truth box's centre, 0-based
     truth_csv = np.genfromtxt(logged_run / "frames.csv", delimiter=",", names=True)
     centres = read_column(rrd, f"{IMAGE}/truth", "centers")
@@ -143,7 +160,8 @@ def test_sigterm_leaves_readable_rrd_up_to_the_kill(tmp_path, cn_table_path):
     summary = json.loads((tmp_path / "summary.json").read_text())
     frames, _, _ = read_rrd(tmp_path / "run.rrd")
     assert seen <= summary["frames"] < 1800
-    assert frames[IMAGE] == list(range(summary["frames"]))
+    log = summary["rerun_log"]
+    assert len(frames[IMAGE]) == log["frames_logged"] == summary["frames"] - log["frames_dropped"]
 
 
 def test_bench_rrd(tmp_path, uav123_root, cn_table_path):
@@ -155,57 +173,33 @@ def test_bench_rrd(tmp_path, uav123_root, cn_table_path):
     frames, _, n_bp = read_rrd(tmp_path / "b.rrd")
     n = 157
     assert n_bp >= 1 and frames["/camera/image"] == list(range(n))
+    # AV1 by default: each frame decodes back close to the sequence's own image
+    from sim.rerun.video import read_logged_frames
+    from tracker.benchmark.dataset import load_dataset
+
+    (seq,) = load_dataset(uav123_root, ["wakeboard10"])
+    decoded = read_logged_frames(tmp_path / "b.rrd", paths.BENCH_IMAGE)
+    assert sorted(decoded) == list(range(n))
+    for k in (0, n // 2, n - 1):
+        original = cv2.imread(str(seq.frame_paths[k]), cv2.IMREAD_COLOR)
+        h, w = decoded[k].shape[:2]
+        assert original.shape[0] - h in (0, 1) and original.shape[1] - w in (0, 1)  # cropped to even sizes only
+        assert psnr(decoded[k], original[:h, :w]) > 28.0
     assert frames["/camera/image/cpcf"] == list(range(n)) and frames["/camera/image/srdcf"] == list(range(n))
     assert len(frames["/tracker/cpcf/response"]) == n - 1 and len(frames["/plots/psrm/cpcf"]) == n - 1
     assert np.all(np.diff(frames["/camera/image/truth"]) == 1)
 
 
 def test_options_and_sinks_are_checked():
-    from sim.rerun_log import RerunLogError, RerunSinks, default_blueprint, open_stream
+    from sim.rerun.blueprint import loop_blueprint
+    from sim.rerun.sinks import RerunLogError, RerunSinks, open_recording
+    from sim.rerun.video import VideoOptions
 
     with pytest.raises(RerunLogError, match="image_codec"):
-        RerunLogOptions(image_codec="png")
+        VideoOptions(codec="png")
+    with pytest.raises(RerunLogError, match="av1_crf"):
+        VideoOptions(av1_crf=64)
     with pytest.raises(RerunLogError, match="map_every"):
         RerunLogOptions(map_every=0)
     with pytest.raises(RerunLogError, match="no sink"):  # a stream without sinks would buffer every frame
-        open_stream("t", RerunSinks(), default_blueprint())
-
-
-def _fake_run(tmp_path, n, options):
-    """Log ``n`` synthetic frames at 160x120 (the soak test's driver); returns the .rrd path."""
-    from scenes.loader import load_scene
-    from sim.rerun_log import RerunLogger, RerunSinks
-    from tests.sim.test_soak import _loop, _row
-    from tracker.result import TrackResult
-
-    scene = load_scene("chase_car", {"camera.width": 160, "camera.height": 120, "environment.texture_px": 512})
-    rrd = tmp_path / "fake.rrd"
-    logger = RerunLogger(_loop(scene), RerunSinks(rrd_path=rrd), options)
-    rng = np.random.default_rng(0)
-    for k in range(n):
-        bgr = rng.integers(0, 255, (120, 160, 3), dtype=np.uint8)
-        logger.on_frame(_row(k, scene.rates.camera_hz, 160, 120), bgr, TrackResult(box=(1.0, 1.0, 8.0, 8.0)))
-    logger.close()
-    return rrd
-
-
-def test_h264_video_stream(tmp_path):
-    pytest.importorskip("av")
-    n = 45
-    rrd = _fake_run(tmp_path, n, RerunLogOptions(image_codec="h264"))
-    frames, statics, _ = read_rrd(rrd)
-    assert IMAGE in statics  # the codec, once
-    assert frames[IMAGE] == list(range(n))  # one sample per frame, at its own frame time
-    keys = read_column(rrd, IMAGE, "is_keyframe")
-    assert keys[0] == [True] and keys[30] == [True] and keys[1] == [False]  # a keyframe each second at 30 Hz
-
-
-def test_encoder_failure_is_reported(tmp_path, monkeypatch):
-    import sim.rerun_log as rl
-
-    def broken(*_args, **_kwargs):
-        raise OSError("disk full")
-
-    monkeypatch.setattr(rl, "jpeg_bytes", broken)
-    with pytest.raises(RuntimeError, match="encoder thread failed.*disk full"):
-        _fake_run(tmp_path, 20, RerunLogOptions())
+        open_recording("t", RerunSinks(), loop_blueprint)

@@ -120,6 +120,13 @@ def _overlaps(block: np.ndarray):
     return _scalars(overlaps(block[:, 4:], block[:, :4])[:, None])
 
 
+def _describe(error: BaseException | None) -> str | None:
+    """One line for the summary: ``path: reason`` for a write error."""
+    if isinstance(error, LogWriteError):
+        return f"{error.filename}: {error.strerror}"
+    return None if error is None else str(error)
+
+
 class RerunLogger:
     """Observer of :class:`sim.loop.runner.ClosedLoop` that logs every frame to rerun.
 
@@ -240,6 +247,8 @@ class RerunLogger:
         RuntimeError
             The encoder thread failed.
         """
+        if self._failure is not None:
+            return  # the log ended (its error was raised once); the run's last frames go unlogged
         if self._encoder.error is not None:
             self._failure = RuntimeError(f"rerun encoder thread failed: {self._encoder.error!r}")
             raise self._failure from self._encoder.error
@@ -282,7 +291,7 @@ class RerunLogger:
             try:
                 self._recording.check()
             except LogWriteError as exc:
-                self._failure = LogWriteError(exc.errno, f"{exc.strerror}; the log ends near frame {k}", exc.filename)
+                self._failure = LogWriteError(exc.errno, f"{exc.strerror}; the log ends at frame {k}", exc.filename)
                 raise self._failure from None
 
     @property
@@ -299,7 +308,7 @@ class RerunLogger:
                 "frames": self._frames_seen, "frames_logged": enc.frames_logged, "frames_dropped": enc.frames_dropped,
                 "maps_dropped": enc.maps_dropped,
                 "bytes": self._recording.file.bytes_written if self._recording.file is not None else None,
-                "error": str(self._failure) if self._failure is not None else None}
+                "error": _describe(self._failure)}
 
     def _trail_segment(self, k: int, t: float, uav_pos: np.ndarray, target_pos: np.ndarray) -> None:
         """Log the segment from the previous trail point to this one; the viewer accumulates them."""

@@ -62,12 +62,8 @@ class RrdFile:
         self.error: LogWriteError | None = None  # the first failed write; later bytes are discarded
         self.bytes_written = 0
         self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._check_space()  # before the file exists: a refused log leaves nothing behind
         self._out = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | getattr(os, "O_CLOEXEC", 0), 0o644)
-        try:
-            self._check_space()
-        except LogWriteError:
-            os.close(self._out)
-            raise
         self._read_fd, self._write_fd = os.pipe()
         try:
             fcntl.fcntl(self._write_fd, fcntl.F_SETPIPE_SZ, _PIPE_BYTES)

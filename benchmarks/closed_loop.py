@@ -48,7 +48,7 @@ def _run(cfg, tracker: str, duration: float, mode: str, tmp: Path):
     loop = ClosedLoop(cfg, options)
     obs, logger = _Times(), None
     if mode.endswith("+log"):
-        from sim.rerun_log import RerunLogger, RerunSinks
+        from sim.rerun.loop_logger import RerunLogger, RerunSinks
 
         logger = RerunLogger(loop, RerunSinks(rrd_path=tmp / f"{tracker}-{mode}.rrd"))
     loop.observer = Tee(obs, logger)

@@ -85,7 +85,7 @@ def run_probed(cfg, tracker: str, n_frames: int, every: int, rrd_path: Path | No
     loop = ClosedLoop(cfg, RunOptions(tracker=tracker, duration_s=n_frames / cfg.rates.camera_hz, cn_table=cn_table))
     logger = None
     if rrd_path is not None:
-        from sim.rerun_log import RerunLogger, RerunSinks
+        from sim.rerun.loop_logger import RerunLogger, RerunSinks
 
         logger = RerunLogger(loop, RerunSinks(rrd_path=rrd_path))
     probe = RssProbe(n_frames, every, rrd_path)

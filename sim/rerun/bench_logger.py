@@ -16,7 +16,7 @@ import numpy as np
 from sim.rerun import paths
 from sim.rerun.blueprint import bench_blueprint
 from sim.rerun.sinks import RerunSinks, open_recording
-from sim.rerun.video import VideoEncoder, VideoOptions, jpeg_bytes, map_image, open_video_encoder
+from sim.rerun.video import VideoEncoder, VideoOptions, jpeg_bytes, map_image, open_video_encoder, warn_fallback
 from tracker.benchmark.metrics import center_errors
 
 JPEG_QUALITY = 70  # benchmark frames as JPEG (UAV123 frames are 1280x720 photographs)
@@ -61,6 +61,7 @@ class BenchLogger:
         if self._video_opts.codec != "jpeg" and self.fallback is None and len(frames):
             h, w = frames[0].shape[:2]
             self._video, self.fallback = open_video_encoder(self._video_opts, w, h, fps=FRAME_RATE_HZ)
+            warn_fallback(self.fallback)
             if self._video is not None and not self._codec_logged:
                 self.rec.log(paths.BENCH_IMAGE, rr.VideoStream(codec=self._video.rerun_codec), static=True)
                 self._codec_logged = True

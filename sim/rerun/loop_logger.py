@@ -7,14 +7,21 @@ columnar chunk per ``block_frames`` frames (one ``rr.log`` costs ~0.1 ms;
 a frame has fifteen of them); the camera frame is encoded and logged by
 :class:`sim.rerun.video.FrameEncoder` on its own thread. Nothing per frame
 is kept once its block is sent, so memory stays flat and the log grows
-linearly (``tests/sim/test_soak.py``). rerun's batcher writes to a file
-every :data:`sim.rerun.sinks.BATCH_SECONDS_FILE`, so a log cut by SIGKILL
-ends at most that much wall time early.
+linearly (``tests/sim/test_soak.py``).
+
+Each flush to the sinks makes one chunk per entity logged since the last,
+and chunks cost file and memory (:mod:`sim.rerun.sinks`). So the log is
+flushed at a block boundary once at least a keyframe interval of wall time
+has passed since the last flush (a slow run flushes every block, a fast one
+every few). A log cut by SIGKILL thus loses at most one block or one
+keyframe interval of wall time, whichever is longer: at most one keyframe
+interval (2 s) of simulated time when the run is no faster than real time.
 """
 
 from __future__ import annotations
 
 import math
+import time
 import warnings
 from dataclasses import dataclass, field
 
@@ -26,7 +33,7 @@ from sim.rerun.blueprint import loop_blueprint
 from sim.rerun.rrd_file import LogWriteError
 from sim.rerun.sinks import RerunLogError, RerunSinks, open_recording
 from sim.rerun.static_scene import log_static_geometry
-from sim.rerun.video import FrameEncoder, VideoOptions, VideoOptionsError, open_video_encoder
+from sim.rerun.video import FrameEncoder, VideoOptions, VideoOptionsError, warn_fallback
 from tracker.benchmark.metrics import center_errors, overlaps
 
 IMAGE_PLANE_M = 4.0  # distance of the image plane in the 3-D view's frustum, m
@@ -156,8 +163,6 @@ class RerunLogger:
         self._fps = cfg.rates.camera_hz
         self._sinks = sinks
         self._tracker_name = loop.options.tracker
-        # the encoder first: a codec that cannot be opened falls back to JPEG before any file is made
-        video, self.fallback = open_video_encoder(options.video, self.K.width, self.K.height, self._fps)
         uav_start = loop.world.uav_position()
         self._recording = open_recording("uavtrack", sinks, lambda: loop_blueprint(uav_start=uav_start),
                                          recording_id=f"{cfg.name}-{loop.options.tracker}-{cfg.seed}")
@@ -185,9 +190,11 @@ class RerunLogger:
         self._last_map_k = -(10**9)
         self._trail_prev: tuple[np.ndarray, np.ndarray] | None = None
         self._frames_seen = 0
+        self._last_flush = time.monotonic()
         self._encoder = FrameEncoder(self.rec, paths.IMAGE, (self.K.height, self.K.width, 3), self._fps,
-                                     options.video, video)
-        self._encoder.start()
+                                     options.video)
+        self.fallback = self._encoder.fallback
+        warn_fallback(self.fallback)
         self._closed = False
 
     # ----------------------------------------------------------------- static
@@ -293,6 +300,10 @@ class RerunLogger:
             except LogWriteError as exc:
                 self._failure = LogWriteError(exc.errno, f"{exc.strerror}; the log ends at frame {k}", exc.filename)
                 raise self._failure from None
+            now = time.monotonic()
+            if now - self._last_flush >= self.opts.video.keyframe_s:
+                self._last_flush = now
+                self.rec.flush(timeout_sec=0.0)  # start writing out; see the module docstring
 
     @property
     def encoder_cpu_s(self) -> float:

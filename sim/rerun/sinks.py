@@ -23,11 +23,11 @@ if TYPE_CHECKING:
     import rerun as rr
     import rerun.blueprint as rrb
 
-# Wall time between the batcher's flushes to the sinks. Each flush makes a chunk per entity logged since the
-# last (the frames, three maps, two trails), and a chunk costs ~1.5 kB of file and (rerun 0.41) ~1 kB of
-# memory that is never given back. A file takes one flush per keyframe interval at real time (2 s): a log cut
-# by SIGKILL loses at most that. A live viewer gets them every second.
-BATCH_SECONDS_FILE = 2.0
+# Wall time between the batcher's own flushes to the sinks. Each flush makes a chunk per entity logged since
+# the last (the frames, three maps, two trails), and a chunk costs ~1.5 kB of file and (rerun 0.41) memory that
+# is never given back. For a file the closed-loop logger flushes on its own schedule (at block boundaries, at
+# most once per keyframe interval); the tick is only a backstop. A live viewer gets them every second.
+BATCH_SECONDS_FILE = 30.0
 BATCH_SECONDS_LIVE = 1.0
 SERVE_MEMORY_LIMIT = "256MiB"  # what --serve-web keeps in this process for late-joining viewers
 FLUSH_TIMEOUT_S = 60.0  # the longest a flush may take before the log is declared stuck

@@ -58,6 +58,7 @@ class VideoOptions:
     queue_frames: int = 8  # frame buffers the encoder may lag behind the loop
     max_wait_frames: float = 1.0  # the most on_frame waits for a free buffer, frame intervals; then the frame
     #                                is left out of the log and counted (math.inf: never drop, e.g. in tests)
+    encoder_nice: int = 5  # the encoder thread's priority below the loop's, nice steps (0-19; Linux)
 
     def __post_init__(self) -> None:
         if self.codec not in IMAGE_CODECS:
@@ -68,6 +69,8 @@ class VideoOptions:
                 raise VideoOptionsError(f"{name}: must be in {lo}-{hi}, got {value}")
         if not (math.isfinite(self.keyframe_s) and 0 < self.keyframe_s <= 60):
             raise VideoOptionsError(f"keyframe_s: must be in (0, 60] s, got {self.keyframe_s}")
+        if not 0 <= self.encoder_nice <= 19:
+            raise VideoOptionsError(f"encoder_nice: must be in 0-19, got {self.encoder_nice}")
         if self.queue_frames < 1:
             raise VideoOptionsError(f"queue_frames: must be >= 1, got {self.queue_frames}")
         if not self.max_wait_frames >= 0:
@@ -177,21 +180,35 @@ class VideoEncoder:
 
 
 def open_video_encoder(options: VideoOptions, width: int, height: int, fps: float) -> tuple[VideoEncoder | None, str | None]:
-    """The video encoder ``options`` asks for, or None for JPEG; with the reason when it fell back to JPEG.
+    """The video encoder ``options`` asks for, or None for JPEG; with the reason when it falls back to JPEG.
 
     An encoder that cannot be opened (PyAV missing, a build without the
-    codec, settings it refuses) gives one warning and JPEG instead.
+    codec, settings it refuses) means JPEG instead; the caller warns once
+    (:func:`warn_fallback`).
     """
     if options.codec == "jpeg":
         return None, None
     try:
         return VideoEncoder(options.codec, width, height, fps, options), None
     except ImportError:
-        reason = f"image codec {options.codec}: PyAV is not installed (pip install av)"
+        return None, f"image codec {options.codec}: PyAV is not installed (pip install av)"
     except Exception as exc:  # noqa: BLE001 - PyAV raises FFmpeg errors of many kinds; each means "not here"
-        reason = f"image codec {options.codec}: the encoder cannot be opened ({exc})"
-    warnings.warn(f"rerun log: {reason}; logging JPEG frames instead", stacklevel=2)
-    return None, reason
+        return None, f"image codec {options.codec}: the encoder cannot be opened ({exc})"
+
+
+def warn_fallback(reason: str | None) -> None:
+    """The one warning of a video codec replaced by JPEG (nothing when ``reason`` is None)."""
+    if reason is not None:
+        warnings.warn(f"rerun log: {reason}; logging JPEG frames instead", stacklevel=3)
+
+
+def _lower_this_threads_priority(step: int) -> None:
+    """Raise the calling thread's nice value by ``step`` (Linux: nice is per thread); threads it starts inherit it."""
+    try:
+        tid = threading.get_native_id()
+        os.setpriority(os.PRIO_PROCESS, tid, min(19, os.getpriority(os.PRIO_PROCESS, tid) + step))
+    except (AttributeError, OSError):
+        pass  # no per-thread priority here: the encoder then competes with the loop as an equal
 
 
 class FrameEncoder(threading.Thread):
@@ -203,9 +220,13 @@ class FrameEncoder(threading.Thread):
     intervals and then leaves the frame out of the log, counting it in
     ``frames_dropped``: the encoder never holds the loop up for longer, and
     never piles frames up in memory. Maps are left out (``maps_dropped``) while
-    the encoder is behind. rerun's ``set_time`` is per thread, so this thread
-    keeps its own clock; its ``rr.log`` calls still go through the chunk
-    batcher.
+    the encoder is behind.
+
+    The thread runs ``encoder_nice`` steps below the loop's priority and opens
+    the video encoder itself, so the encoder's own threads inherit that: when
+    the CPU is short, the simulation goes first and the log drops frames.
+    rerun's ``set_time`` is per thread, so this thread keeps its own clock; its
+    ``rr.log`` calls still go through the chunk batcher.
 
     Parameters
     ----------
@@ -217,16 +238,20 @@ class FrameEncoder(threading.Thread):
     fps : float
         Frame rate, Hz.
     options : VideoOptions
-    video : VideoEncoder or None
-        None logs JPEG frames.
+        ``codec`` "jpeg", or a video codec that falls back to JPEG when it
+        cannot be opened (:attr:`fallback` says why).
     """
 
     def __init__(self, rec: "rr.RecordingStream", image_path: str, shape: tuple[int, int, int], fps: float,
-                 options: VideoOptions, video: VideoEncoder | None) -> None:
+                 options: VideoOptions) -> None:
         import rerun as rr
 
         super().__init__(name="rerun-encoder", daemon=True)
-        self.rec, self.opts, self.image_path, self.video = rec, options, image_path, video
+        self.rec, self.opts, self.image_path = rec, options, image_path
+        self.video: VideoEncoder | None = None
+        self.fallback: str | None = None  # why the frames are JPEG although a video codec was asked for
+        self._shape, self._fps = shape, fps
+        self._opened = threading.Event()
         self.error: BaseException | None = None
         self.cpu_s = 0.0  # this thread's CPU time, s (set when it ends)
         self.frames_logged = 0  # frames whose image (or video sample) was logged
@@ -238,8 +263,10 @@ class FrameEncoder(threading.Thread):
         for _ in range(options.queue_frames):
             self._free.put(np.empty(shape, np.uint8))
         self._pts_time: dict[int, float] = {}
-        if video is not None:
-            rec.log(image_path, rr.VideoStream(codec=video.rerun_codec), static=True)
+        self.start()
+        self._opened.wait()
+        if self.video is not None:
+            rec.log(image_path, rr.VideoStream(codec=self.video.rerun_codec), static=True)
 
     @property
     def codec(self) -> str:
@@ -274,6 +301,12 @@ class FrameEncoder(threading.Thread):
         self.join()
 
     def run(self) -> None:
+        try:
+            _lower_this_threads_priority(self.opts.encoder_nice)
+            h, w = self._shape[:2]
+            self.video, self.fallback = open_video_encoder(self.opts, w, h, self._fps)
+        finally:
+            self._opened.set()
         while (job := self._jobs.get()) is not None:
             kind, k, t, payload = job
             try:

@@ -2,7 +2,7 @@
 
 Usage: python benchmarks/logging_cost.py [--scene chase_car] [--tracker cpcf] [--duration 60]
                                          [--size 640x480] [--codecs av1,jpeg,h264] [--repeats 1]
-                                         [--psnr-every 30]
+                                         [--psnr-every 30] [--video av1_crf=47,max_wait_frames=0]
 
 In one process: a short warm-up run per codec (numba compilation, GL and
 encoder start-up), then per repeat a run with no observer (as ``--no-rrd``)
@@ -77,12 +77,12 @@ class _Timed:
         self.inner.close(error)
 
 
-def _run(cfg, tracker: str, duration: float, codec: str | None, tmp: Path, keep_every: int) -> dict:
+def _run(cfg, tracker: str, duration: float, codec: str | None, tmp: Path, keep_every: int, video: dict) -> dict:
     loop = ClosedLoop(cfg, RunOptions(tracker=tracker, duration_s=duration))
     timed = None
     if codec is not None:
         rrd = tmp / f"{codec}.rrd"
-        logger = RerunLogger(loop, RerunSinks(rrd_path=rrd), RerunLogOptions(video=VideoOptions(codec=codec)))
+        logger = RerunLogger(loop, RerunSinks(rrd_path=rrd), RerunLogOptions(video=VideoOptions(codec=codec, **video)))
         timed = loop.observer = _Timed(logger, keep_every)
     c0, t0 = time.process_time(), time.perf_counter()
     rec = loop.run()
@@ -109,7 +109,12 @@ def main() -> int:
     parser.add_argument("--codecs", default="av1", help=f"comma-separated: {', '.join(IMAGE_CODECS)}")
     parser.add_argument("--repeats", type=int, default=1)
     parser.add_argument("--psnr-every", type=int, default=30, help="frames between PSNR samples")
+    parser.add_argument("--video", default="", help="VideoOptions fields, e.g. av1_crf=47,encoder_nice=0")
     args = parser.parse_args()
+    video = {}
+    for item in filter(None, args.video.split(",")):
+        key, value = item.split("=", 1)
+        video[key] = type(getattr(VideoOptions(), key))(value)
     overrides = {}
     if args.size:
         w, h = (int(v) for v in args.size.lower().split("x"))
@@ -122,18 +127,18 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp_name:
         tmp = Path(tmp_name)
         for codec in codecs:
-            _run(cfg, args.tracker, 1.0, codec, tmp, args.psnr_every)  # warm-up: numba, GL, encoder start-up
+            _run(cfg, args.tracker, 1.0, codec, tmp, args.psnr_every, video)  # warm-up: numba, GL, encoder start-up
         runs: dict[str | None, list[dict]] = {None: [], **{c: [] for c in codecs}}
         for r in range(args.repeats):
             order = [None, *codecs] if r % 2 == 0 else [*codecs, None]
             for codec in order:
-                runs[codec].append(_run(cfg, args.tracker, args.duration, codec, tmp, args.psnr_every))
+                runs[codec].append(_run(cfg, args.tracker, args.duration, codec, tmp, args.psnr_every, video))
     base = runs[None]
     n = base[0]["frames"]
     minutes = n / cfg.rates.camera_hz / 60.0
     med = statistics.median
     print(f"{cfg.name} {args.tracker}: {n} frames at {cfg.camera.width}x{cfg.camera.height} @ {cfg.rates.camera_hz} Hz, "
-          f"{args.repeats} repeat(s), medians; load average {os.getloadavg()[0]:.1f}")
+          f"{args.repeats} repeat(s), medians; load average {os.getloadavg()[0]:.1f}; video {VideoOptions(**video)}")
     print(f"no log     wall {med(r['wall'] for r in base):6.1f} s  cpu {med(r['cpu'] for r in base):6.1f} s  "
           f"rtf {med(r['rtf'] for r in base):.3f}")
     for codec in codecs:

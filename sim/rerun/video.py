@@ -50,14 +50,14 @@ class VideoOptions:
     """How the camera frames are encoded, and how far the encoder may lag the loop."""
 
     codec: ImageCodec = "av1"  # "av1": VideoStream (SVT-AV1); "h264": VideoStream (x264); "jpeg": EncodedImage
-    av1_crf: int = 45  # SVT-AV1 constant rate factor, 1-63 (lower = better, larger)
+    av1_crf: int = 48  # SVT-AV1 constant rate factor, 1-63 (lower = better, larger); 48: a 60 s chase_car log < 12 MB
     av1_preset: int = 12  # SVT-AV1 speed preset, 0-13 (higher = faster, larger)
     h264_crf: int = 28  # x264 constant rate factor, 0-51
     jpeg_quality: int = 45  # 1-100; Huffman-optimised
     keyframe_s: float = 2.0  # keyframe interval of both video codecs, s
     queue_frames: int = 8  # frame buffers the encoder may lag behind the loop
-    max_wait_frames: float = 1.0  # the most on_frame waits for a free buffer, frame intervals; then the frame
-    #                                is left out of the log and counted (math.inf: never drop, e.g. in tests)
+    max_wait_frames: float = 0.0  # the most on_frame waits for a free buffer, frame intervals; then the frame is
+    #                                left out of the log and counted (0: never wait; math.inf: never drop, e.g. tests)
     encoder_nice: int = 5  # the encoder thread's priority below the loop's, nice steps (0-19; Linux)
 
     def __post_init__(self) -> None:

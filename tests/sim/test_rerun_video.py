@@ -102,8 +102,8 @@ def test_default_av1_log_decodes_back_to_the_rendered_frames(tmp_path):
     assert sorted(decoded) == list(range(n)) == sorted(keep.frames)
     assert all(img.shape == (240, 320, 3) and img.dtype == np.uint8 for img in decoded.values())
     scores = [psnr(decoded[k], keep.frames[k]) for k in range(n)]
-    # measured at 320x240 with the defaults (CRF 45, preset 12): median 29.2 dB, lowest 28.0 dB
-    assert np.median(scores) > 27.0 and min(scores) > 26.0, (np.median(scores), min(scores))
+    # measured at 320x240 with the defaults (CRF 48, preset 12): median 28.7 dB, lowest 27.4 dB
+    assert np.median(scores) > 27.0 and min(scores) > 25.5, (np.median(scores), min(scores))
     # each sample is its own frame: where the view changes between frames by more than the codec's error,
     # the decoded frame is nearer its own rendered frame than either neighbour
     moving = [k for k in range(1, n - 1)

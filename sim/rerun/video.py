@@ -378,7 +378,10 @@ def read_logged_frames(rrd_path, entity: str = paths.IMAGE, wanted=None) -> dict
 
     entity = "/" + entity.lstrip("/")
     codec, samples, jpegs = None, [], []
-    for chunk in rrc.RrdReader(str(rrd_path)).store().stream():
+    with warnings.catch_warnings():  # a log cut short has no footer: rerun says so, and streams it all the same
+        warnings.filterwarnings("ignore", message="RRD file has no footer")
+        reader = rrc.RrdReader(str(rrd_path))
+    for chunk in reader.stream():
         if chunk.entity_path != entity:
             continue
         batch = chunk.to_record_batch()

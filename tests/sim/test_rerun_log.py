@@ -164,6 +164,21 @@ def test_sigterm_leaves_readable_rrd_up_to_the_kill(tmp_path, cn_table_path):
     assert len(frames[IMAGE]) == log["frames_logged"] == summary["frames"] - log["frames_dropped"]
 
 
+def test_sigkill_loses_at_most_a_block_or_two(tmp_path, cn_table_path):
+    """The log is written out as the run goes (at block boundaries), not only by the batcher's 30 s backstop or at exit."""
+    from sim.rerun.video import read_logged_frames
+
+    child = Child("run", "chase_car", "--duration", "60", "--out", str(tmp_path), "--cn-table", str(cn_table_path))
+    seen = child.wait_for_frames(150)
+    child.proc.kill()
+    child.finish()
+    block = RerunLogOptions().block_frames
+    logged = sorted(read_logged_frames(tmp_path / "run.rrd"))  # no footer: read as a stream
+    assert logged and logged == list(range(len(logged)))
+    # a block boundary flushes what the encoder has logged (up to its queue behind); the flush itself takes a moment
+    assert len(logged) >= seen - 2 * block - RerunLogOptions().video.queue_frames, (len(logged), seen)
+
+
 def test_bench_rrd(tmp_path, uav123_root, cn_table_path):
     res = subprocess.run([sys.executable, "-m", "sim.cli", "bench", "--data", str(uav123_root), "--sequences",
                           "wakeboard10", "--trackers", "cpcf,srdcf", "--out", str(tmp_path), "--rrd",

@@ -152,7 +152,8 @@ def test_trails_log_one_new_segment_at_a_time(logged_run):
 
 
 def test_sigterm_leaves_readable_rrd_up_to_the_kill(tmp_path, cn_table_path):
-    child = Child("run", "chase_car", "--duration", "60", "--out", str(tmp_path), "--cn-table", str(cn_table_path))
+    child = Child("run", "chase_car", "--duration", "60", "--out", str(tmp_path), "--cn-table", str(cn_table_path),
+                  "--image-codec", "h264")
     seen = child.wait_for_frames(20)
     child.proc.send_signal(signal.SIGTERM)
     code, _, err = child.finish()
@@ -161,6 +162,7 @@ def test_sigterm_leaves_readable_rrd_up_to_the_kill(tmp_path, cn_table_path):
     frames, _, _ = read_rrd(tmp_path / "run.rrd")
     assert seen <= summary["frames"] < 1800
     log = summary["rerun_log"]
+    assert log["image_codec"] == "h264"  # as --image-codec asked
     assert len(frames[IMAGE]) == log["frames_logged"] == summary["frames"] - log["frames_dropped"]
 
 

@@ -86,9 +86,11 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     observer = None
     if args.rrd:
         import sim  # noqa: F401
-        from sim.rerun_log import BenchLogger, RerunSinks
+        from sim.rerun.bench_logger import BenchLogger
+        from sim.rerun.sinks import RerunSinks
+        from sim.rerun.video import VideoOptions
 
-        observer = BenchLogger(RerunSinks(rrd_path=Path(args.rrd)), args.trackers)
+        observer = BenchLogger(RerunSinks(rrd_path=Path(args.rrd)), args.trackers, VideoOptions(codec=args.image_codec))
     metrics = run_benchmark(sequences, args.trackers, out, cn_table=cn, show_progress=not args.quiet,
                             title=Path(data).resolve().name, observer=observer)
     print(f"\nmean over {len(sequences)} sequences (written to {out}):")
@@ -545,12 +547,15 @@ def _fly_observed(args, cfg, out: Path, loop, rrd: Path | None, connect: str | N
     from tqdm import tqdm
 
     from sim.loop.runner import write_summary
+    from sim.rerun.rrd_file import LogWriteError
     from tracker.errors import TrackerInputError
 
+    logger = None
     if rrd is not None or args.spawn or connect:
-        from sim.rerun_log import RerunLogger, RerunSinks
+        from sim.rerun.loop_logger import RerunLogger, RerunLogOptions, RerunSinks, VideoOptions
 
-        loop.observer = RerunLogger(loop, RerunSinks(rrd_path=rrd, spawn=args.spawn, connect_url=connect))
+        logger = loop.observer = RerunLogger(loop, RerunSinks(rrd_path=rrd, spawn=args.spawn, connect_url=connect),
+                                             RerunLogOptions(video=VideoOptions(codec=args.image_codec)))
     duration = args.duration if args.duration is not None else cfg.duration_s
     n_frames = int(round(duration * cfg.rates.camera_hz))
     done = 0
@@ -570,10 +575,14 @@ def _fly_observed(args, cfg, out: Path, loop, rrd: Path | None, connect: str | N
                 if frame == 0 else ""
             raise CLIError(f"{scene_path}: frame {frame} (t = {frame / cfg.rates.camera_hz:.3f} s): "
                            f"tracker {args.tracker}: {exc}{hint}") from None
+        except LogWriteError as exc:  # the log's disk is full: the run ends there, with its summary
+            record = loop.record
+            record.error = f"{exc.filename}: {exc.strerror}"
     from scenes.overrides import parse_assignments
 
     try:
-        summary = write_summary(record, out, overrides=parse_assignments(args.set))
+        summary = write_summary(record, out, overrides=parse_assignments(args.set),
+                                extra={"rerun_log": logger.report()} if logger is not None else None)
     except OSError as exc:  # a full disk: say what is kept
         stopped = f"; the run had stopped: {record.error}" if record.error else ""
         raise CLIError(f"{exc.filename}: {exc.strerror or exc}: no summary written; the {len(record)} frames "
@@ -608,7 +617,13 @@ def _fly_observed(args, cfg, out: Path, loop, rrd: Path | None, connect: str | N
     return 0
 
 
+CODEC_HELP = ("how the rerun log stores the camera frames: av1 (default; small, opens in both rerun viewers), "
+              "h264 (as small; the native viewer needs ffmpeg) or jpeg (5x larger; no decoder needed)")
+
+
 def build_parser() -> argparse.ArgumentParser:
+    from sim.rerun.video import IMAGE_CODECS
+
     parser = _OneLineParser(prog="uavtrack", description="UAV closed-loop visual tracking testbed")
     sub = parser.add_subparsers(dest="command", required=True)
 
@@ -621,6 +636,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--cn-table", help="Color Names .npy (default $UAVTRACK_CN_TABLE or the user cache)")
     bench.add_argument("--quiet", action="store_true", help="no progress bars")
     bench.add_argument("--rrd", help="also log frames, boxes, response maps and PSRM to this rerun file")
+    bench.add_argument("--image-codec", choices=IMAGE_CODECS, default="av1", help=CODEC_HELP)
     bench.set_defaults(func=_cmd_bench)
 
     run = sub.add_parser("run", help="fly a scene in closed loop with a tracker")
@@ -648,6 +664,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="serve the rerun web viewer (on 127.0.0.1 unless --bind) and print its URL")
     run.add_argument("--bind", metavar="ADDRESS", default=None,
                      help="with --serve-web: the address to listen on (default 127.0.0.1; 0.0.0.0 for every interface)")
+    run.add_argument("--image-codec", choices=IMAGE_CODECS, default="av1", help=CODEC_HELP)
     run.add_argument("--cn-table", help="Color Names .npy (default $UAVTRACK_CN_TABLE or the user cache)")
     run.add_argument("--quiet", action="store_true", help="no progress bar")
     run.set_defaults(func=_cmd_run)

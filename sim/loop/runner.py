@@ -360,10 +360,11 @@ class ClosedLoop:
                             body_rates=w.uav_body_rates(), gimbal=w.gimbal_angles(), cam_pos=cam_pos, cam_rot=cam_rot)
 
 
-def write_summary(rec: RunRecord, out_dir: Path, overrides: dict | None = None) -> dict:
+def write_summary(rec: RunRecord, out_dir: Path, overrides: dict | None = None, extra: dict | None = None) -> dict:
     """Write ``summary.json`` atomically (frames were streamed to ``frames.csv`` during the run); returns it.
 
-    ``overrides`` (``--set`` key paths and values) are recorded under ``"overrides"``.
+    ``overrides`` (``--set`` key paths and values) are recorded under ``"overrides"``; ``extra`` holds further
+    top-level sections (the CLI adds ``rerun_log``: what the log holds).
 
     Raises
     ------
@@ -372,6 +373,7 @@ def write_summary(rec: RunRecord, out_dir: Path, overrides: dict | None = None) 
     """
     out_dir.mkdir(parents=True, exist_ok=True)
     summary = rec.summary()
+    summary.update(extra or {})
     summary["versions"] = _versions()
     summary["overrides"] = dict(overrides or {})
     path, tmp = out_dir / "summary.json", out_dir / "summary.json.tmp"

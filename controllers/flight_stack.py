@@ -250,6 +250,8 @@ class FlightStack:
             return None, math.nan, "implausible: no box"
         pf = self.platform
         u, v = box[0] - 1 + box[2] / 2, box[1] - 1 + box[3] / 2  # 1-based box -> continuous centre
+        if not (0.0 <= u <= pf.width and 0.0 <= v <= pf.height):  # a tracker that lost the target keeps moving it
+            return None, math.nan, "implausible: outside the image"
         ray = m.cam_rot @ pixel_to_ray(u, v, pf.fx, pf.fy, pf.cx, pf.cy)
         tc = self.target
         if tc.airborne:

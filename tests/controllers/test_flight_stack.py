@@ -173,8 +173,9 @@ def test_envelope_min_height_over_ground_and_buildings_and_the_geofence():
     # target estimates stop target_margin_m (2 m) inside the town's 60 m edge: a box on the ground 3 m inside that
     # limit is plausible, the same frame with its box on the ground 4 m beyond it is not
     limit = 60.0 - stack.params.safety.target_margin_m
-    inside = measure(pf, plant, np.array([limit - 3.0, 0.0, CAR]), 4.4, 1.0)
-    beyond = measure(pf, plant, np.array([limit + 4.0, 0.0, CAR]), 4.4, 1.0)
+    edge_view = Plant(pf, position=(40.0, 0.0, 12.0), tilt_deg=30.0)  # a camera looking at the town's +x edge
+    inside = measure(pf, edge_view, np.array([limit - 3.0, 0.0, CAR]), 4.4, 1.0)
+    beyond = measure(pf, edge_view, np.array([limit + 4.0, 0.0, CAR]), 4.4, 1.0)
     moved = dataclasses.replace(inside, box=beyond.box)
     assert not np.allclose(moved.box, inside.box)
     assert stack.hypothesis(inside)[2] == "ok"

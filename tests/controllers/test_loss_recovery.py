@@ -82,9 +82,9 @@ def test_a_confident_box_moving_against_the_predicted_motion_is_no_recovery():
     stack, plant = _stack()
     _lose(stack, plant)
     # from where the car would be, something driving back the other way at 10 m/s, confidently tracked
-    events, verdicts = _feed(stack, plant, 5.0, 2.5, lambda t: np.array([15.0 - 10.0 * (t - 5.0), 0.0, CAR]))
-    assert not events and "motion" in verdicts
-    assert verdicts[-FRAME_HZ:] == ["motion"] * FRAME_HZ  # and it stays refused
+    events, verdicts = _feed(stack, plant, 5.0, 1.5, lambda t: np.array([15.0 - 10.0 * (t - 5.0), 0.0, CAR]))
+    assert not events and "motion" in verdicts  # longer than the 1 s a recovery needs
+    assert verdicts[-FRAME_HZ // 2:] == ["motion"] * (FRAME_HZ // 2)  # and it stays refused
 
 
 def test_a_found_only_tracker_stuck_on_the_static_background_does_not_recover():
@@ -93,6 +93,15 @@ def test_a_found_only_tracker_stuck_on_the_static_background_does_not_recover():
     # a found/lost tracker's box parked on the ground where the car was 1.5 s after the loss: it says found
     events, verdicts = _feed(stack, plant, 5.0, 4.0, lambda t: np.array([15.0, 0.0, CAR]))
     assert not events and verdicts[-2 * FRAME_HZ:] == ["static"] * (2 * FRAME_HZ)
+
+
+def test_a_box_centred_off_the_image_is_no_measurement():
+    stack, plant = _stack()
+    m = measure(stack.platform, plant, car(0.0), SIZE, 1.0)
+    assert stack.hypothesis(m)[2] == "ok"
+    w = stack.platform.width
+    off = dataclasses.replace(m, box=np.array([w - 10.0, m.box[1], 40.0, m.box[3]]))  # centre 10 px past the edge
+    assert stack.hypothesis(off)[2] == "implausible: outside the image"
 
 
 def test_a_weak_confidence_never_starts_a_recovery():

@@ -89,6 +89,17 @@ def test_an_exact_oracle_scores_the_top_auc_that_a_frame_late_box_misses():
     assert tracking["mean_center_error_px"] < 1e-6, tracking
 
 
+def test_the_occlusion_scene_hides_the_car_when_flown():
+    # issue 17: oracle-flown, >= 5 % of frames less than half visible and a stretch >= 0.5 s under 10 % visible
+    # (the whole run on seeds 1-3: benchmarks/target_visibility.py; here the first 8 s of seed 1: 18 %, 1.0 s)
+    from benchmarks.target_visibility import HIDDEN_STRETCH_TARGET_S, OCCLUDED_SHARE_TARGET, visibility_figures
+
+    r = visibility_figures("occlusion", 160, 8.0, seed=1)
+    assert r["error"] is None and r["frames"] == 240
+    assert r["occluded"] >= OCCLUDED_SHARE_TARGET and r["hidden_stretch_s"] >= HIDDEN_STRETCH_TARGET_S, r
+    assert r["in_frame"] == 1.0 and r["min_altitude"] > 4.0, r
+
+
 def test_rows_hold_the_exposure_instant_and_results_arrive_after_the_latency():
     cfg = _scene(latency_frames=3.0)  # 100 ms: three frames late
     obs = _Rows()

@@ -6,7 +6,7 @@ import sys
 from pathlib import Path
 
 _ROOT = Path(__file__).resolve().parents[2]
-_RENDERING_TEST = "tests/sim/test_visibility.py::test_rays_agree_with_segmentation_on_the_occlusion_scene"
+_RENDERING_TEST = "tests/sim/test_export.py::test_annotation_lines_follow_the_closed_loop_scores_visibility_threshold"
 
 
 def _pytest_without_gl(ci: str | None) -> subprocess.CompletedProcess:

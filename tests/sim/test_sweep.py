@@ -345,10 +345,17 @@ def test_signalled_pool_sweep_stops_keeping_its_finished_runs(tmp_path, signum, 
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
-    left = {pid: Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ")[:200]
-            for pid in _session_members(proc.pid)}
-    for pid in left:
-        os.kill(pid, signal.SIGKILL)
+    # processes that exit with the sweep (the resource tracker, a tracker process being reaped) get the rest of
+    # the 15 s to finish exiting
+    while _session_members(proc.pid) and time.monotonic() < sent + 15.0:
+        time.sleep(0.05)
+    left = {}
+    for pid in _session_members(proc.pid):
+        try:
+            left[pid] = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ")[:200]
+            os.kill(pid, signal.SIGKILL)
+        except OSError:
+            pass
     assert proc.returncode == 128 + signum, stderr
     assert took < 15.0, f"the sweep took {took:.1f} s to stop"
     assert not left, f"processes of the stopped sweep still alive: {left}"

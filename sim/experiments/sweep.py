@@ -279,7 +279,7 @@ def choose_tracking(tracking: Tracking, workers: int, ray: bool) -> bool:
     return not ray and 2 * max(1, workers) <= usable_cores()
 
 
-def execute(spec: RunSpec, tracker_process: bool = True, reuse_builds: bool = True) -> dict:
+def execute(spec: RunSpec, tracker_process: bool = True, reuse_builds: bool = False) -> dict:
     """Run one spec to completion and return its result record.
 
     A failing run is recorded, never raised: ``outcome`` is ``completed``,
@@ -288,19 +288,20 @@ def execute(spec: RunSpec, tracker_process: bool = True, reuse_builds: bool = Tr
     stopped by a signal raises ``KeyboardInterrupt`` instead: it has no
     record, and a later invocation runs it.
 
-    With ``reuse_builds`` this process keeps the last static world build
-    (:func:`sim.world.model.cache_static_builds`): runs are handed out seed by
-    seed with the trackers innermost, so a worker's next run is mostly the
-    same scene and seed with another tracker, and skips most of the build.
-    The results are bit-identical.
+    With ``reuse_builds`` this process keeps its last static world build from
+    now on (:func:`sim.world.model.cache_static_builds`; a sweep's workers are
+    processes of their own, and a serial sweep puts the setting back when it
+    ends): runs are handed out seed by seed with the trackers innermost, so a
+    worker's next run is mostly the same scene and seed with another tracker,
+    and skips most of the build. The results are bit-identical.
     """
     import sim  # noqa: F401  (MUJOCO_GL before mujoco loads)
     from sim.loop.record import summarise
     from sim.loop.runner import ClosedLoop, RunOptions
     from sim.world.model import cache_static_builds
 
-    cache_static_builds(1 if reuse_builds else 0)
-
+    if reuse_builds:
+        cache_static_builds(1)
     base = {"run_id": spec.run_id, "base_scene": spec.base_scene, "params": dict(spec.params),
             "tracker": spec.tracker, "seed": spec.seed, "duration_s": spec.duration_s}
     try:
@@ -480,17 +481,23 @@ def _run(sweep: Sweep, out: Path, workers: int, ray_address: str | None, progres
         if ray_address:
             _run_ray(ray_address, pending, finish, stop, tracker_process, reuse_builds)
         elif workers <= 1:
-            for spec in pending:
-                if stop.requested:
-                    break
-                stop.interruptible = True
-                try:
-                    rec = execute(spec, tracker_process=tracker_process, reuse_builds=reuse_builds)
-                except KeyboardInterrupt:
-                    break
-                finally:
-                    stop.interruptible = False
-                finish(rec)
+            from sim.world.model import cache_static_builds
+
+            previous = cache_static_builds(1 if reuse_builds else 0)  # this process is the caller's: put it back
+            try:
+                for spec in pending:
+                    if stop.requested:
+                        break
+                    stop.interruptible = True
+                    try:
+                        rec = execute(spec, tracker_process=tracker_process)
+                    except KeyboardInterrupt:
+                        break
+                    finally:
+                        stop.interruptible = False
+                    finish(rec)
+            finally:
+                cache_static_builds(previous)
         else:
             pool = WorkerPool(workers, f"{__name__}:execute", {"tracker_process": tracker_process,
                                                                 "reuse_builds": reuse_builds})

@@ -50,7 +50,7 @@ _STATIC_BUILDS: OrderedDict[SceneConfig, _StaticBuild] = OrderedDict()
 _static_cache_size = 0  # builds kept per process; 0: none (each World builds its own)
 
 
-def cache_static_builds(size: int) -> None:
+def cache_static_builds(size: int) -> int:
     """Keep the last ``size`` static builds in this process, so runs of the same scene and seed share them.
 
     A sweep worker flies every tracker in the same (parameter set, seed) one
@@ -59,14 +59,16 @@ def cache_static_builds(size: int) -> None:
     construction. Each World then steps a copy of the compiled model (the
     animation writes into its model), and every stream it draws from during
     a run is created afresh, so a run from the cache is bit-identical to a
-    run built from scratch. 0 turns the cache off and empties it.
+    run built from scratch. 0 (the default) turns the cache off and empties it.
+    Returns the previous size, so a caller can put it back.
     """
     global _static_cache_size
     if size < 0:
         raise ValueError(f"cache size must be >= 0, got {size}")
-    _static_cache_size = size
+    previous, _static_cache_size = _static_cache_size, size
     while len(_STATIC_BUILDS) > size:
         _STATIC_BUILDS.popitem(last=False)
+    return previous
 
 
 def _static_build(cfg: SceneConfig) -> tuple[_StaticBuild, bool]:

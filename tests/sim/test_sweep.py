@@ -62,6 +62,9 @@ def test_failed_run_is_recorded_and_others_go_on(tmp_path, monkeypatch):
     monkeypatch.setattr(sim.loop.runner.ClosedLoop, "run", flaky)
     sw = load_sweep(_sweep_file(tmp_path))
     records = run_sweep(sw, tmp_path / "out")
+    from sim.world import model as world_model
+
+    assert world_model._static_cache_size == 0 and not world_model._STATIC_BUILDS  # a serial sweep cleans up
     by_seed = {r["seed"]: r for r in records}
     assert by_seed[1]["ok"] and not by_seed[2]["ok"] and "injected failure" in by_seed[2]["error"]
     csv_text = (tmp_path / "out" / "results.csv").read_text()

@@ -155,6 +155,7 @@ class Telemetry:
     gimbal_rates: np.ndarray  # (2,) last commanded pan, tilt rates, rad/s
     confidence: float  # normalised confidence of the latest measurement, 0-1 (NaN before one)
     verdict: str  # how the latest measurement was judged ("ok", "weak", "gate", "implausible: ...")
+    setpoint_yaw: float = math.nan  # last heading set-point, rad (NaN before the first step)
 
 
 @dataclass(frozen=True)
@@ -215,7 +216,7 @@ class FlightStack:
         self._last_state: VehicleState | None = None
         # (frame time, filter velocity, its standard deviation) at each accepted measurement
         self._vel_history: deque[tuple[float, np.ndarray, float]] = deque()
-        self._sp_pos, self._sp_vel = _NAN3, _NAN3
+        self._sp_pos, self._sp_vel, self._sp_yaw = _NAN3, _NAN3, math.nan
         self._gimbal_rates = np.zeros(2)
         self.confidence = math.nan
         self.nis = math.nan  # normalised innovation squared of the latest measurement (chi-square, 3 dof)
@@ -397,7 +398,7 @@ class FlightStack:
         return Telemetry(mode=self.mode, lost=self.policy.lost, target_est=est, target_vel_est=vel,
                          setpoint_pos=self._sp_pos.copy(), setpoint_vel=self._sp_vel.copy(),
                          gimbal_errors=np.asarray(self.gimbal.last_errors, float), gimbal_rates=self._gimbal_rates.copy(),
-                         confidence=self.confidence, verdict=self.verdict)
+                         confidence=self.confidence, verdict=self.verdict, setpoint_yaw=self._sp_yaw)
 
     # ------------------------------------------------------------ control
     def step(self, state: VehicleState, dt: float) -> Command:
@@ -431,7 +432,7 @@ class FlightStack:
         thrust = max(att.thrust * float(state.rotation[:, 2] @ att.rotation[:, 2]), 0.0)
         motors = self.mixer.mix(thrust, torque)
         rates = np.array(self.gimbal.update(state.cam_rot, state.gimbal, state.body_rates, dt))
-        self._sp_pos, self._sp_vel, self._gimbal_rates = pos_sp, vel_ff, rates
+        self._sp_pos, self._sp_vel, self._sp_yaw, self._gimbal_rates = pos_sp, vel_ff, yaw_sp, rates
         return Command(motor_thrusts=motors, gimbal_rates=rates, telemetry=self.telemetry(state.t))
 
 

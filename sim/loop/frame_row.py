@@ -110,3 +110,27 @@ def csv_values(row: FrameRow) -> list:
         else:
             out.append(v)
     return out
+
+
+def row_values(row: FrameRow) -> dict[str, float | int | bool | str]:
+    """One frame's figures as plain Python values under the ``frames.csv`` column names.
+
+    The same numbers as :func:`csv_values`, unrounded: rotations as
+    quaternions, wall times in ms, booleans as ``bool``.
+    """
+    out: dict[str, float | int | bool | str] = {}
+    for name, cols in CSV_LAYOUT:
+        v = getattr(row, name)
+        if name.endswith("_rot"):
+            out.update(zip(cols, (float(x) for x in rotation_to_quat(v))))
+        elif name.endswith("_s") and name != "standoff_error_m":
+            out[cols[0]] = 1e3 * float(v)
+        elif isinstance(v, np.ndarray):
+            out.update(zip(cols, (float(x) for x in v)))
+        elif isinstance(v, (bool, np.bool_)):
+            out[cols[0]] = bool(v)
+        elif isinstance(v, (float, np.floating)):
+            out[cols[0]] = float(v)
+        else:
+            out[cols[0]] = v
+    return out

@@ -97,6 +97,50 @@ def airspace_of(world: World) -> Airspace:
     return Airspace(bounds=np.array([-h, h, -h, h]), footprints=fp, roofs=roofs)
 
 
+def vehicle_state(world: World, t: float) -> VehicleState:
+    """What the vehicle's own sensors say at time ``t`` (s): pose, velocity, body rates, gimbal and camera pose."""
+    cam_pos, cam_rot = world.camera_pose()
+    return VehicleState(t=t, position=world.uav_position(), velocity=world.uav_velocity(), rotation=world.uav_rotation(),
+                        body_rates=world.uav_body_rates(), gimbal=world.gimbal_angles(), cam_pos=cam_pos,
+                        cam_rot=cam_rot)
+
+
+def frame_row(*, k: int, t: float, truth, state: VehicleState, telemetry, result, confidence: float, chase,
+              brightness: float, render_s: float, truth_s: float, track_s: float, control_s: float) -> FrameRow:
+    """One frame's :class:`FrameRow` from what was read at its exposure instant and its tracker result.
+
+    Parameters
+    ----------
+    truth : FrameTruth
+    state : VehicleState
+        At the exposure instant.
+    telemetry : controllers.flight_stack.Telemetry
+        The controller's state at the exposure instant.
+    result : TrackResult or None
+        The frame's tracker result (None: not tracked).
+    confidence : float
+        ``result``'s score on the common 0-1 scale (NaN when not tracked).
+    chase : ChaseParams
+        For the standoff error.
+    """
+    res, tr, st, tel = result, truth, state, telemetry
+    nan4 = np.full(4, math.nan)
+    score = float(res.score) if res is not None else math.nan
+    return FrameRow(
+        k=k, t=t, truth_box=np.asarray(tr.box, float), visible=float(tr.visible_fraction),
+        in_frame=bool(tr.in_frame), target_pos=np.asarray(tr.position, float),
+        target_vel=np.asarray(tr.velocity, float), target_yaw=float(tr.yaw), tracked=res is not None,
+        track_box=np.asarray(res.box, float) if res is not None else nan4, score=score, confidence=confidence,
+        h_k=float(res.h_k) if res is not None and res.h_k is not None else math.nan,
+        uav_pos=st.position, uav_vel=st.velocity, uav_rot=st.rotation, cam_pos=st.cam_pos,
+        cam_rot=st.cam_rot @ _MUJOCO_TO_RDF,
+        gimbal=np.asarray(st.gimbal, float), gimbal_rates=tel.gimbal_rates, gimbal_errors=tel.gimbal_errors,
+        target_est=tel.target_est, target_vel_est=tel.target_vel_est, setpoint_pos=tel.setpoint_pos,
+        mode=tel.mode, lost=tel.lost,
+        standoff_error_m=standoff_error(chase, st.position, tr.position, tr.velocity, t),
+        brightness=brightness, render_s=render_s, truth_s=truth_s, track_s=track_s, control_s=control_s)
+
+
 class ClosedLoop:
     """One closed-loop run of a scene with a tracker.
 
@@ -264,25 +308,12 @@ class ClosedLoop:
         """Complete frame ``ex.k``'s row with its tracker result and hand it to the record and the observer."""
         if not ex.collected:
             self._collect(ex)
-        res, tr, st, tel = ex.result, ex.truth, ex.state, ex.telemetry
-        nan4 = np.full(4, math.nan)
-        score = float(res.score) if res is not None else math.nan
-        row = FrameRow(
-            k=ex.k, t=ex.t, truth_box=np.asarray(tr.box, float), visible=float(tr.visible_fraction),
-            in_frame=bool(tr.in_frame), target_pos=np.asarray(tr.position, float),
-            target_vel=np.asarray(tr.velocity, float), target_yaw=float(tr.yaw), tracked=res is not None,
-            track_box=np.asarray(res.box, float) if res is not None else nan4, score=score,
-            confidence=normalised_confidence(self._family, score, self.cfg.flight.confidence) if res is not None
-            else math.nan,
-            h_k=float(res.h_k) if res is not None and res.h_k is not None else math.nan,
-            uav_pos=st.position, uav_vel=st.velocity, uav_rot=st.rotation, cam_pos=st.cam_pos,
-            cam_rot=st.cam_rot @ _MUJOCO_TO_RDF,
-            gimbal=np.asarray(st.gimbal, float), gimbal_rates=tel.gimbal_rates, gimbal_errors=tel.gimbal_errors,
-            target_est=tel.target_est, target_vel_est=tel.target_vel_est, setpoint_pos=tel.setpoint_pos,
-            mode=tel.mode, lost=tel.lost,
-            standoff_error_m=standoff_error(self.cfg.chase, st.position, tr.position, tr.velocity, ex.t),
-            brightness=ex.brightness, render_s=ex.render_s, truth_s=ex.truth_s, track_s=ex.track_s,
-            control_s=ex.control_s)
+        res = ex.result
+        confidence = normalised_confidence(self._family, float(res.score), self.cfg.flight.confidence) \
+            if res is not None else math.nan
+        row = frame_row(k=ex.k, t=ex.t, truth=ex.truth, state=ex.state, telemetry=ex.telemetry, result=res,
+                        confidence=confidence, chase=self.cfg.chase, brightness=ex.brightness, render_s=ex.render_s,
+                        truth_s=ex.truth_s, track_s=ex.track_s, control_s=ex.control_s)
         self.record.add(row)
         if self.observer is not None:
             self.observer.on_frame(row, image, res)
@@ -309,10 +340,7 @@ class ClosedLoop:
 
     # ------------------------------------------------------------ read-outs
     def _vehicle_state(self, t: float) -> VehicleState:
-        w = self.world
-        cam_pos, cam_rot = w.camera_pose()
-        return VehicleState(t=t, position=w.uav_position(), velocity=w.uav_velocity(), rotation=w.uav_rotation(),
-                            body_rates=w.uav_body_rates(), gimbal=w.gimbal_angles(), cam_pos=cam_pos, cam_rot=cam_rot)
+        return vehicle_state(self.world, t)
 
     def _on_physics_step(self, t: float) -> None:
         if self.jitter is not None:

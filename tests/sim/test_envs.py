@@ -1,0 +1,200 @@
+"""The active-tracking Gymnasium environment: registration, checker, determinism, runs, vectors, safety, policy."""
+
+from __future__ import annotations
+
+import functools
+import math
+import os
+import subprocess
+import sys
+import warnings
+
+import gymnasium
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import sim.envs
+from controllers.safety import SafetyParams
+from scenes.loader import SceneError
+from sim.envs import ENV_ID, ActiveTrackingEnv, FlightStackPolicy
+from sim.envs.reward import RewardWeights, tracking_reward
+from sim.loop.frame_row import CSV_COLUMNS
+from sim.envs.active_tracking import WALL_TIME_COLUMNS
+
+# chase_car, stripped to what builds fast: the road loop, the target and the buildings
+SMALL = {"camera.width": 160, "camera.height": 120, "environment.texture_px": 256, "environment.trees": 0,
+         "environment.distractor_cars": 0, "environment.pedestrians": 0, "duration_s": 2.0}
+ZERO = np.zeros(6, np.float32)
+
+pytestmark = pytest.mark.rendering
+
+
+def _env(**kw) -> ActiveTrackingEnv:
+    return ActiveTrackingEnv("chase_car", {**SMALL, **kw.pop("overrides", {})}, **kw)
+
+
+# ------------------------------------------------------------------ registration and the checker
+def test_make_in_a_fresh_interpreter_through_the_module_prefix():
+    # Gymnasium >= 1.0 reads no entry points: the id names the module that registers it, or it is imported first
+    code = ("import gymnasium, numpy as np\n"
+            f"env = gymnasium.make('sim.envs:{ENV_ID}', scene='chase_car', overrides={SMALL!r})\n"
+            "obs, info = env.reset(seed=1)\n"
+            "obs, r, term, trunc, info = env.step(np.zeros(6, np.float32))\n"
+            "print(type(env.unwrapped).__name__, sorted(obs), info['frame'])\n"
+            "env.close()\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300, env=os.environ)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split("\n")[-2] == "ActiveTrackingEnv ['gimbal', 'image', 'vehicle'] 1"
+
+
+def test_check_env_passes():
+    env = gymnasium.make(ENV_ID, scene="chase_car", overrides=SMALL, tracker="oracle", render_mode="rgb_array")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        check_env(env.unwrapped)
+    # unbounded physical read-outs (rates, velocities) are the only remarks allowed
+    other = [str(w.message) for w in caught if "infinity" not in str(w.message)]
+    assert not other, other
+    env.close()
+
+
+def test_bad_arguments_are_refused():
+    with pytest.raises(SceneError, match="no_such_scene"):
+        ActiveTrackingEnv("no_such_scene")
+    with pytest.raises(SceneError, match="camera.width"):
+        ActiveTrackingEnv("chase_car", {"camera.width": 1})
+    with pytest.raises(ValueError, match="obs_size"):
+        _env(obs_size=(0, 96))
+    with pytest.raises(ValueError, match="unknown tracker"):
+        _env(tracker="bogus")
+    with pytest.raises(ValueError, match="make the env with tracker='cpcf'"):
+        FlightStackPolicy(_env(), tracker="cpcf")
+    env = _env()
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(ZERO)
+    env.reset(seed=1)
+    with pytest.raises(ValueError, match="6 finite numbers"):
+        env.step(np.zeros(5))
+    with pytest.raises(ValueError, match="seed"):
+        env.reset(seed=-1)
+    env.close()
+
+
+# ------------------------------------------------------------------ determinism and runs
+def _rollout(env: ActiveTrackingEnv, seed: int, actions: np.ndarray):
+    obs, _ = env.reset(seed=seed)
+    images, rewards = [obs["image"]], []
+    for a in actions:
+        obs, r, term, trunc, _ = env.step(a)
+        images.append(obs["image"])
+        rewards.append(r)
+        if term or trunc:
+            break
+    return np.stack(images), np.array(rewards)
+
+
+def test_same_seed_and_actions_give_bit_identical_observations_and_rewards():
+    actions = np.random.default_rng(0).uniform(-1, 1, (20, 6)).astype(np.float32)
+    env = _env(overrides={"disturbances.sensor_noise_std": 3.0})  # a seeded random stream in every frame
+    a_img, a_rew = _rollout(env, 5, actions)
+    b_img, b_rew = _rollout(_env(overrides={"disturbances.sensor_noise_std": 3.0}), 5, actions)
+    c_img, _ = _rollout(env, 6, actions)
+    assert len(a_rew) == 20 and np.array_equal(a_img, b_img) and np.array_equal(a_rew, b_rew)
+    assert not np.array_equal(a_img, c_img)  # the seed is the scene seed: another town, other noise
+    env.close()
+
+
+def test_reset_seed_builds_the_world_uavtrack_run_flies(tmp_path):
+    from scenes.loader import load_scene
+    from sim.loop.runner import ClosedLoop, RunOptions
+
+    env = _env()
+    _, info = env.reset(seed=11)
+    csv = tmp_path / "frames.csv"
+    ClosedLoop(load_scene("chase_car", {**SMALL, "seed": 11}), RunOptions(tracker="oracle", duration_s=0.1),
+               frames_csv=csv).run()
+    header, first = (line.split(",") for line in csv.read_text().splitlines()[:2])
+    row = dict(zip(header, first))
+    for col in ("truth_x", "truth_y", "truth_w", "truth_h", "visible", "target_x", "target_y", "uav_z", "pan", "tilt"):
+        assert float(row[col]) == pytest.approx(info[col], rel=1e-5, abs=1e-6), col
+    assert info["seed"] == 11
+    # the frames.csv figures, under its names (wall times aside)
+    assert set(CSV_COLUMNS) - set(WALL_TIME_COLUMNS) <= set(info)
+    env.close()
+
+
+# ------------------------------------------------------------------ vector env
+def test_async_vector_env_runs_two_envs_each_with_its_renderer():
+    make = functools.partial(gymnasium.make, f"sim.envs:{ENV_ID}", scene="chase_car", overrides=SMALL)
+    vec = gymnasium.vector.AsyncVectorEnv([make, make], context="spawn")
+    try:
+        obs, info = vec.reset(seed=[1, 2])
+        for _ in range(3):
+            obs, rew, term, trunc, info = vec.step(np.zeros((2, 6), np.float32))
+        assert obs["image"].shape == (2, 96, 128, 3) and obs["image"].dtype == np.uint8
+        assert not np.array_equal(obs["image"][0], obs["image"][1])  # two seeds, two towns
+        assert rew.shape == (2,) and np.all(np.isfinite(rew)) and list(info["seed"]) == [1, 2]
+    finally:
+        vec.close()
+
+
+# ------------------------------------------------------------------ safety
+def test_random_and_diving_actions_never_fly_below_the_floor():
+    floor = SafetyParams().min_height_m - SafetyParams().climb_first_tolerance_m
+    env = _env(overrides={"duration_s": 6.0}, lost_after_s=1e9)  # never terminate on loss: fly the whole time
+    rng = np.random.default_rng(3)
+    lowest, overrides = math.inf, 0
+    for episode in range(3):
+        env.reset(seed=episode)
+        airspace = env.airspace
+        done = False
+        while not done:
+            a = rng.uniform(-1, 1, 6).astype(np.float32)
+            if episode == 2:
+                a[4] = -1.0  # always descending at full rate while darting about
+            _, _, term, trunc, info = env.step(a)
+            done = term or trunc
+            xy = np.array([[info["uav_x"], info["uav_y"]]])
+            lowest = min(lowest, info["uav_z"] - float(airspace.floor(xy, 0.0)[0]))
+            overrides += info["envelope_override"]
+        assert info["crash"] is None
+    assert lowest >= floor, lowest
+    assert overrides > 0  # the diving episode had to be held back
+    env.close()
+
+
+# ------------------------------------------------------------------ reward
+def test_reward_terms():
+    w = RewardWeights()
+    size = (640, 480)
+    ref = 100.0
+    centred = np.array([320 - 50 + 1, 240 - 50 + 1, 100.0, 100.0])  # 1-based box centred on the image
+    perfect = tracking_reward(centred, 1.0, True, size, ref, ZERO, ZERO, w)
+    assert perfect.total == pytest.approx(1.0) and perfect.centring == pytest.approx(1.0)
+    far = np.array([320 - 12.5 + 1, 240 - 12.5 + 1, 25.0, 25.0])  # a quarter of the reference: hovering far away
+    assert tracking_reward(far, 1.0, True, size, ref, ZERO, ZERO, w).total == pytest.approx(math.exp(-2.0))
+    close = np.array([320 - 200 + 1, 240 - 200 + 1, 400.0, 400.0])
+    assert tracking_reward(close, 1.0, True, size, ref, ZERO, ZERO, w).total < 0.2
+    lost = tracking_reward(np.full(4, np.nan), 0.0, False, size, ref, ZERO, ZERO, w)
+    assert lost.total == -w.out_of_view and lost.out_of_view == 1.0
+    jerk = tracking_reward(centred, 1.0, True, size, ref, np.ones(6), -np.ones(6), w)
+    assert jerk.action_rate == pytest.approx(4.0) and jerk.total == pytest.approx(1.0 - 4.0 * w.action_rate)
+
+
+# ------------------------------------------------------------------ the classic stack as a policy
+def test_flight_stack_policy_keeps_the_target_centred_at_the_reference_size():
+    env = _env(overrides={"duration_s": 5.0}, tracker="oracle")
+    obs, info = env.reset(seed=7)
+    policy = FlightStackPolicy(env)
+    policy.reset(obs, info)
+    done, terms, still = False, [], []
+    while not done:
+        obs, r, term, trunc, info = env.step(policy.act(obs, info))
+        done = term or trunc
+        terms.append(info["reward_terms"])
+        assert obs["track"][4] == 1.0  # the oracle's confidence, a frame late
+    assert not term and all(t["out_of_view"] == 0.0 for t in terms)
+    late = terms[len(terms) // 2:]
+    assert np.mean([t["centring"] for t in late]) > 0.8 and np.mean([t["size_match"] for t in late]) > 0.6
+    env.close()

@@ -161,6 +161,7 @@ class ActiveTrackingEnv(gymnasium.Env):
         r = self.base_cfg.rates
         self.metadata = {**self.metadata, "render_fps": r.camera_hz}
         self.action_scale = ActionScale.of(self.base_cfg, max_yaw_rate_dps)
+        self.n_frames = int(round(self.base_cfg.duration_s * r.camera_hz))  # frames of an episode (steps: one fewer)
         # the frame whose result the scene's latency lets the flight stack use at each frame
         self.track_delay_frames = math.ceil(self.base_cfg.latency_control_steps / (r.control_hz // r.camera_hz))
         obs = {"image": spaces.Box(0, 255, (height, width, 3), np.uint8),
@@ -208,9 +209,8 @@ class ActiveTrackingEnv(gymnasium.Env):
         self.world = w = World(cfg)
         w.record_camera = False
         self.K = K = intrinsics_of(cfg)
-        check_gl(w.model, K.width, K.height)
         width, height = self.obs_size
-        check_gl(w.model, width, height)
+        check_gl(w.model, max(K.width, width), max(K.height, height))  # both renders fit the off-screen buffer
         fy = (height / 2) / math.tan(math.radians(K.vfov_deg) / 2)  # MuJoCo keeps the vertical field of view
         self._obs_capture = Capture(w, cfg, Intrinsics(width, height, fy, fy, width / 2, height / 2))
         self._parts.append(self._obs_capture)
@@ -230,7 +230,6 @@ class ActiveTrackingEnv(gymnasium.Env):
         r = cfg.rates
         self._cpf = r.control_hz // r.camera_hz
         self._phys_per_ctrl = r.physics_hz // r.control_hz
-        self._n_frames = int(round(cfg.duration_s * r.camera_hz))
         self._lost_frames = math.ceil(self.lost_after_s * r.camera_hz - 1e-9)
         self._target_prior = cfg.flight.prior.of(cfg.target.kind)
         self._results: deque = deque(maxlen=self.track_delay_frames + 1)
@@ -257,7 +256,7 @@ class ActiveTrackingEnv(gymnasium.Env):
         info["reward_terms"] = {f: getattr(terms, f) for f in RewardTerms.__dataclass_fields__}
         self._last_action = a
         terminated = self._out_frames >= self._lost_frames
-        truncated = not terminated and (self._k >= self._n_frames - 1
+        truncated = not terminated and (self._k >= self.n_frames - 1
                                         or (self.max_steps is not None and self._steps >= self.max_steps))
         self._done = terminated or truncated
         return obs, float(terms.total), terminated, truncated, info

@@ -137,9 +137,10 @@ class ActiveTrackingEnv(gymnasium.Env):
                  max_steps: int | None = None, reward_weights: RewardWeights = RewardWeights(),
                  max_yaw_rate_dps: float = 60.0, render_mode: str | None = None, cn_table="auto") -> None:
         self.base_cfg = load_scene(scene, overrides)
-        width, height = (int(v) for v in obs_size)
-        if not (1 <= width <= MAX_RESOLUTION_PX and 1 <= height <= MAX_RESOLUTION_PX) or len(obs_size) != 2:
+        if (len(obs_size) != 2 or any(isinstance(v, bool) or int(v) != v for v in obs_size)
+                or not all(1 <= v <= MAX_RESOLUTION_PX for v in obs_size)):
             raise ValueError(f"obs_size must be (width, height) in [1, {MAX_RESOLUTION_PX}] px, got {obs_size!r}")
+        width, height = (int(v) for v in obs_size)
         if tracker is not None and tracker not in _tracker_names():
             raise ValueError(f"unknown tracker {tracker!r}; known: {', '.join(_tracker_names())}")
         if not (math.isfinite(lost_after_s) and lost_after_s > 0):
@@ -321,7 +322,7 @@ class ActiveTrackingEnv(gymnasium.Env):
         box = np.asarray(truth.box, float)
         info = _finite_or_none(values)
         info.update(
-            truth={"box": box.copy() if np.all(np.isfinite(box)) else None, "visible": float(truth.visible_fraction),
+            truth={"box": box.copy() if np.all(np.isfinite(box)) else None, "visible": info["visible"],
                    "in_frame": bool(truth.in_frame)},
             envelope_override=bool(override),
             navigation={"t": t, "position": state.position, "velocity": state.velocity, "rotation": state.rotation,

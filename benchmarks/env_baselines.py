@@ -106,7 +106,8 @@ def table(results: list[dict], scenes, policies) -> str:
                 continue
             loss = [r["first_loss_s"] if math.isfinite(r["first_loss_s"]) else r["duration_s"] for r in rs]
             lost = sum(math.isfinite(r["first_loss_s"]) for r in rs)
-            lines.append(f"| {scene} | {policy} | {len(rs)} | {_interval([r['return'] for r in rs], scene + policy + 'r')}"
+            ret = _interval([r["return"] for r in rs], scene + policy + "r")
+            lines.append(f"| {scene} | {policy} | {len(rs)} | {ret}"
                          f" | {_interval([r['in_frame_ratio'] for r in rs], scene + policy + 'f')}"
                          f" | {_interval(loss, scene + policy + 'l')} | {lost}/{len(rs)} |")
     return "\n".join(lines)

@@ -1,4 +1,4 @@
-"""The classic flight stack as a policy of :class:`ActiveTrackingEnv`: tracker + filter + chase + PID, frame by frame."""
+"""The classic flight stack as a policy of :class:`ActiveTrackingEnv`: tracker, filter, chase and PID, per frame."""
 
 from __future__ import annotations
 

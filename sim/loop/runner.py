@@ -100,9 +100,9 @@ def airspace_of(world: World) -> Airspace:
 def vehicle_state(world: World, t: float) -> VehicleState:
     """What the vehicle's own sensors say at time ``t`` (s): pose, velocity, body rates, gimbal and camera pose."""
     cam_pos, cam_rot = world.camera_pose()
-    return VehicleState(t=t, position=world.uav_position(), velocity=world.uav_velocity(), rotation=world.uav_rotation(),
-                        body_rates=world.uav_body_rates(), gimbal=world.gimbal_angles(), cam_pos=cam_pos,
-                        cam_rot=cam_rot)
+    return VehicleState(t=t, position=world.uav_position(), velocity=world.uav_velocity(),
+                        rotation=world.uav_rotation(), body_rates=world.uav_body_rates(), gimbal=world.gimbal_angles(),
+                        cam_pos=cam_pos, cam_rot=cam_rot)
 
 
 def frame_row(*, k: int, t: float, truth, state: VehicleState, telemetry, result, confidence: float, chase,

@@ -71,8 +71,8 @@ def test_geofence_holds_a_vehicle_flying_out():
 
 def test_building_ahead_is_climbed_over():
     # a 20 m block across the path: the floor ahead is 25 m, the vehicle flies at 12 m
-    airspace = Airspace(bounds=np.array([-100.0, 100.0, -100.0, 100.0]), footprints=np.array([[20.0, 40.0, -50.0, 50.0]]),
-                        roofs=np.array([20.0]))
+    airspace = Airspace(bounds=np.array([-100.0, 100.0, -100.0, 100.0]),
+                        footprints=np.array([[20.0, 40.0, -50.0, 50.0]]), roofs=np.array([20.0]))
     plant, cmd = _setup(airspace)
     lowest_over_roof = math.inf
     dt = 1.0 / CONTROL_HZ

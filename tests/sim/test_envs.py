@@ -14,20 +14,17 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-import sim.envs
 from controllers.safety import SafetyParams
 from scenes.loader import SceneError
 from sim.envs import ENV_ID, ActiveTrackingEnv, FlightStackPolicy
+from sim.envs.active_tracking import WALL_TIME_COLUMNS
 from sim.envs.reward import RewardWeights, tracking_reward
 from sim.loop.frame_row import CSV_COLUMNS
-from sim.envs.active_tracking import WALL_TIME_COLUMNS
 
 # chase_car, stripped to what builds fast: the road loop, the target and the buildings
 SMALL = {"camera.width": 160, "camera.height": 120, "environment.texture_px": 256, "environment.trees": 0,
          "environment.distractor_cars": 0, "environment.pedestrians": 0, "duration_s": 2.0}
 ZERO = np.zeros(6, np.float32)
-
-pytestmark = pytest.mark.rendering
 
 
 def _env(**kw) -> ActiveTrackingEnv:
@@ -35,6 +32,7 @@ def _env(**kw) -> ActiveTrackingEnv:
 
 
 # ------------------------------------------------------------------ registration and the checker
+@pytest.mark.rendering
 def test_make_in_a_fresh_interpreter_through_the_module_prefix():
     # Gymnasium >= 1.0 reads no entry points: the id names the module that registers it, or it is imported first
     code = ("import gymnasium, numpy as np\n"
@@ -48,6 +46,7 @@ def test_make_in_a_fresh_interpreter_through_the_module_prefix():
     assert out.stdout.split("\n")[-2] == "ActiveTrackingEnv ['gimbal', 'image', 'vehicle'] 1"
 
 
+@pytest.mark.rendering
 def test_check_env_passes():
     env = gymnasium.make(ENV_ID, scene="chase_car", overrides=SMALL, tracker="oracle", render_mode="rgb_array")
     with warnings.catch_warnings(record=True) as caught:
@@ -59,6 +58,7 @@ def test_check_env_passes():
     env.close()
 
 
+@pytest.mark.rendering
 def test_bad_arguments_are_refused():
     with pytest.raises(SceneError, match="no_such_scene"):
         ActiveTrackingEnv("no_such_scene")
@@ -94,6 +94,7 @@ def _rollout(env: ActiveTrackingEnv, seed: int, actions: np.ndarray):
     return np.stack(images), np.array(rewards)
 
 
+@pytest.mark.rendering
 def test_same_seed_and_actions_give_bit_identical_observations_and_rewards():
     actions = np.random.default_rng(0).uniform(-1, 1, (20, 6)).astype(np.float32)
     env = _env(overrides={"disturbances.sensor_noise_std": 3.0})  # a seeded random stream in every frame
@@ -105,6 +106,7 @@ def test_same_seed_and_actions_give_bit_identical_observations_and_rewards():
     env.close()
 
 
+@pytest.mark.rendering
 def test_reset_seed_builds_the_world_uavtrack_run_flies(tmp_path):
     from scenes.loader import load_scene
     from sim.loop.runner import ClosedLoop, RunOptions
@@ -125,6 +127,7 @@ def test_reset_seed_builds_the_world_uavtrack_run_flies(tmp_path):
 
 
 # ------------------------------------------------------------------ vector env
+@pytest.mark.rendering
 def test_async_vector_env_runs_two_envs_each_with_its_renderer():
     make = functools.partial(gymnasium.make, f"sim.envs:{ENV_ID}", scene="chase_car", overrides=SMALL)
     vec = gymnasium.vector.AsyncVectorEnv([make, make], context="spawn")
@@ -140,6 +143,7 @@ def test_async_vector_env_runs_two_envs_each_with_its_renderer():
 
 
 # ------------------------------------------------------------------ safety
+@pytest.mark.rendering
 def test_random_and_diving_actions_never_fly_below_the_floor():
     floor = SafetyParams().min_height_m - SafetyParams().climb_first_tolerance_m
     env = _env(overrides={"duration_s": 6.0}, lost_after_s=1e9)  # never terminate on loss: fly the whole time
@@ -183,6 +187,7 @@ def test_reward_terms():
 
 
 # ------------------------------------------------------------------ the classic stack as a policy
+@pytest.mark.rendering
 def test_flight_stack_policy_keeps_the_target_centred_at_the_reference_size():
     env = _env(overrides={"duration_s": 5.0}, tracker="oracle")
     obs, info = env.reset(seed=7)

@@ -179,6 +179,7 @@ class ActiveTrackingEnv(gymnasium.Env):
         self.timing: dict[str, float] = {}  # the last frame's wall times, ms (frames.csv's *_ms columns + physics_ms)
         self._parts: list = []  # what holds GL contexts or child state, closed at the next reset and at close()
         self._done = True
+        self._gl_checked = False
 
     # ------------------------------------------------------------ episode
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -211,7 +212,9 @@ class ActiveTrackingEnv(gymnasium.Env):
         w.record_camera = False
         self.K = K = intrinsics_of(cfg)
         width, height = self.obs_size
-        check_gl(w.model, max(K.width, width), max(K.height, height))  # both renders fit the off-screen buffer
+        if not self._gl_checked:  # the off-screen buffer does not change with the seed: probe GL once
+            check_gl(w.model, max(K.width, width), max(K.height, height))  # both renders must fit it
+            self._gl_checked = True
         fy = (height / 2) / math.tan(math.radians(K.vfov_deg) / 2)  # MuJoCo keeps the vertical field of view
         self._obs_capture = Capture(w, cfg, Intrinsics(width, height, fy, fy, width / 2, height / 2))
         self._parts.append(self._obs_capture)
@@ -277,7 +280,10 @@ class ActiveTrackingEnv(gymnasium.Env):
             w.set_motor_thrusts(out.motor_thrusts)
             w.set_gimbal_rates(rates[0], rates[1])
             t1 = time.perf_counter()
-            w.update_kinematics((step + 1) * dt)
+            # every geom but the vehicle's is visual (contype 0): the movers' poses never enter the dynamics, so
+            # they move only when a render or the truth will see them (sub-exposures, or the next frame)
+            if c == self._cpf - 1 or hook is not None:
+                w.update_kinematics((step + 1) * dt)
             w.step(self._phys_per_ctrl, on_step=hook)
             control_s += t1 - t0
             physics_s += time.perf_counter() - t1
@@ -308,8 +314,7 @@ class ActiveTrackingEnv(gymnasium.Env):
         obs = {"image": self._image.copy(), "gimbal": self._gimbal_obs(state), "vehicle": self._vehicle_obs(state)}
         if self._tracking is not None:
             obs["track"] = self._track_obs()
-        confidence = normalised_confidence(self._family, float(result.score), self.cfg.flight.confidence) \
-            if result is not None else math.nan
+        confidence = self._confidence(result.score) if result is not None else math.nan
         telemetry = Telemetry(mode="policy", lost=not truth.in_frame, target_est=_NAN3, target_vel_est=_NAN3,
                               setpoint_pos=np.array(self._setpoint, float), setpoint_vel=_NAN3,
                               gimbal_errors=_NAN2, gimbal_rates=np.array(self._gimbal_rates, float),
@@ -342,6 +347,10 @@ class ActiveTrackingEnv(gymnasium.Env):
         self._results.append(result)
         return result, seconds
 
+    def _confidence(self, score: float) -> float:
+        """A result's score on the loop's common 0-1 confidence scale."""
+        return normalised_confidence(self._family, float(score), self.cfg.flight.confidence)
+
     def _track_obs(self) -> np.ndarray:
         """The newest result the latency lets through, as box fractions and confidence (zeros when none)."""
         out = np.zeros(5, np.float32)
@@ -357,7 +366,7 @@ class ActiveTrackingEnv(gymnasium.Env):
         if x1 <= x0 or y1 <= y0:
             return out
         out[:4] = (x0 / width, y0 / height, (x1 - x0) / width, (y1 - y0) / height)
-        out[4] = normalised_confidence(self._family, float(res.score), self.cfg.flight.confidence)
+        out[4] = self._confidence(res.score)
         return out
 
     def _gimbal_obs(self, state: VehicleState) -> np.ndarray:

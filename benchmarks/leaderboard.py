@@ -53,14 +53,14 @@ def score_folder(root: str | Path, trackers: list[str]) -> dict[str, dict[str, d
     """
     from tracker.benchmark import load_dataset, score_sequence
     from tracker.benchmark.runner import first_valid_box, run_tracker
-    from tracker.registry import create_tracker
+    from tracker.specs import build
 
     scores: dict[str, dict[str, dict[str, float]]] = {t: {} for t in trackers}
     for seq in load_dataset(root):
         frames = seq.load_frames()
         start = first_valid_box(seq.ground_truth)
         for name in trackers:
-            run = run_tracker(create_tracker(name), frames[start:], seq.ground_truth[start])
+            run = run_tracker(build(name), frames[start:], seq.ground_truth[start])
             sc = score_sequence(run.boxes, seq.ground_truth[start:])
             scores[name][seq.name] = {"precision": float(sc.precision), "auc": float(sc.auc), "fps": run.fps}
             print(f"  {name:>11s} {seq.name:>16s}  P {sc.precision:.3f}  AUC {sc.auc:.3f}  {run.fps:7.1f} fps",

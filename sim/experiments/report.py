@@ -100,7 +100,7 @@ def _csv_cell(v):
     return "" if isinstance(v, float) and not math.isfinite(v) else v
 
 
-def _survival_inputs(records: list[dict]) -> tuple[np.ndarray, np.ndarray]:
+def survival_inputs(records: list[dict]) -> tuple[np.ndarray, np.ndarray]:
     """Durations (s) and event flags of the runs with a result (:func:`stats.survival_time`): the first loss, or a
     crash before any loss, is an event; a run never lost is censored at its end."""
     pairs = [p for p in (stats.survival_time(r) for r in records) if p is not None]
@@ -555,7 +555,7 @@ def _survival_section(sweep: Sweep, records: list[dict], params: list[str], out:
         for k, v in enumerate(values):
             ax = axes[k // ncol][k % ncol]
             for i, tracker in enumerate(sweep.trackers):
-                t, e = _survival_inputs([r for r in _records_at(usable, param, v) if r["tracker"] == tracker])
+                t, e = survival_inputs([r for r in _records_at(usable, param, v) if r["tracker"] == tracker])
                 if not t.size:
                     continue
                 km = stats.kaplan_meier(t, e)

@@ -250,7 +250,7 @@ def check_trackers(trackers) -> None:
         (e.g. where NanoTrack's weights go and the command that fetches them).
     """
     from tracker.errors import TrackerError, TrackerUnavailableError
-    from tracker.registry import create_tracker
+    from tracker.specs import build
 
     for name in trackers:
         if name == "oracle":
@@ -258,7 +258,7 @@ def check_trackers(trackers) -> None:
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # a missing optional asset (the CN table) is the run's to report
-                create_tracker(name)
+                build(name)
         except Exception as exc:  # noqa: BLE001 - whatever stops the build stops the sweep, in one line
             kind = type(exc) if isinstance(exc, TrackerError) else TrackerUnavailableError
             why = str(exc) if isinstance(exc, TrackerError) else f"{type(exc).__name__}: {exc}"

@@ -118,7 +118,8 @@ class ActiveTrackingEnv(gymnasium.Env):
 
     ``reset(seed=s)`` builds the scene with seed ``s``, the world
     ``uavtrack run --seed s`` flies; without a seed the first episode uses
-    the scene's own seed and later ones draw theirs from ``np_random``.
+    the scene's own seed and later ones draw theirs from ``np_random``;
+    ``options`` is not used.
 
     ``info`` holds the frame's ``frames.csv`` figures under the same names
     (None where the CSV has NaN; the wall-time columns are in

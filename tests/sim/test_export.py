@@ -100,7 +100,7 @@ def test_a_signal_mid_export_leaves_a_consistent_partial_sequence(tmp_path, sig,
     scene = tmp_path / "scene" / "chase_car.toml"
     scene.parent.mkdir()
     scene.write_text(small)
-    child = Child("export", str(scene), "--frames", "3000", "--out", str(tmp_path))
+    child = Child("export", str(scene), "--frames", "1800", "--out", str(tmp_path))
     frames = tmp_path / "data_seq" / "chase_car"
     try:
         deadline = time.monotonic() + 300
@@ -117,7 +117,7 @@ def test_a_signal_mid_export_leaves_a_consistent_partial_sequence(tmp_path, sig,
     assert rc == code and len(lines) == 1 and "interrupted; partial sequence" in lines[0], (rc, err)
     assert "wrote" not in out
     jpegs, anno, vis, last = _counts(tmp_path, "chase_car")
-    assert 15 <= jpegs < 3000 and jpegs == anno == vis == last and f"{jpegs} of 3000 frames" in lines[0]
+    assert 15 <= jpegs < 1800 and jpegs == anno == vis == last and f"{jpegs} of 1800 frames" in lines[0]
 
 
 def test_a_full_disk_during_export_names_the_path_and_exits_2(tmp_path, capfd, monkeypatch):

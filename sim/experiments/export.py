@@ -9,7 +9,7 @@ who want their own threshold.
 
 A run that stops early (a divergence, a signal, a full disk) still leaves a
 consistent sequence: as many frames as annotation lines, the manifest's
-``last_frame`` on the last of them, and ``"complete": false`` there.
+``last_frame`` on the last of them, and ``"complete": false`` added there.
 """
 
 from __future__ import annotations
@@ -244,7 +244,9 @@ def _finish(root: Path, name: str, writer: SequenceWriter, complete: bool, best_
         hidden = write_annotations(root, name, writer.boxes, writer.visible)
         manifest_path = root / "sequences.json"
         manifest = _read_manifest(manifest_path)
-        manifest[name] = {"folder": name, "first_frame": 1, "last_frame": len(writer), "complete": complete}
+        manifest[name] = {"folder": name, "first_frame": 1, "last_frame": len(writer)}
+        if not complete:  # a complete entry keeps the plain UAV123-layout manifest's three keys
+            manifest[name]["complete"] = False
         _replace_atomically(manifest_path, json.dumps(manifest, indent=1))
         return hidden
     except (OSError, ExportError):

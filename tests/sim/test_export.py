@@ -57,6 +57,7 @@ def test_export_writes_nan_for_hidden_frames_and_bench_skips_them(tmp_path, monk
     hidden = [i for i, line in enumerate(anno) if line == "NaN,NaN,NaN,NaN"]
     assert hidden == [1, 4, 7, 10]
     assert _counts(tmp_path, "chase_car") == (12, 12, 12, 12)
+    assert "complete" not in json.loads((tmp_path / "sequences.json").read_text())["chase_car"]
     # bench scores only the frames with a box: the hidden ones are not held against the tracker
     seqs = load_dataset(tmp_path)
     metrics = run_benchmark(seqs, ["mil"], tmp_path / "bench", show_progress=False, log=lambda *a: None)

@@ -231,6 +231,7 @@ class FlightStack:
         self._hold_yaw = 0.0
         self._anchor: tuple[float, np.ndarray] | None = None  # (frame time, estimate) at the loss
         self._extent_m = math.nan  # the target's apparent size (box extent at its range) while tracked, m
+        self._seen_moving = False  # the target estimate has moved clearly (found/lost trackers' stop check)
         self._scan_bearing = (0.0, 0.0)  # pan, tilt joint angles towards the last estimate at the loss, rad
         self._search_t0 = 0.0
         self._last_state: VehicleState | None = None
@@ -269,7 +270,7 @@ class FlightStack:
         if not tc.airborne:
             extent = max(box[2], box[3])
             lo, hi = pf.fx * tc.min_size_m / rng, pf.fx * tc.size_m / rng
-            if not lo / lp.size_ratio_max <= extent <= hi * lp.size_ratio_max:
+            if not lo * lp.size_ratio_min <= extent <= hi * lp.size_ratio_max:
                 return None, math.nan, "implausible: box size"
         est = self.params.estimator
         return position, est.meas_std_m + est.meas_std_per_m * rng, "ok"
@@ -299,6 +300,8 @@ class FlightStack:
             reason = "weak"
         if reason == "ok":
             reason = self._fuse_if_physical(position, std, m.frame_time)
+        if reason == "ok" and not self.confidence_is_evidence:
+            reason = self._stopped_check()
         good = reason == "ok"
         if good:
             self._remember_extent(m, position)
@@ -306,6 +309,7 @@ class FlightStack:
         event = self.policy.update(time=m.available_time, frame_time=m.frame_time, good=good, score=m.score,
                                    confidence=conf, reason=reason)
         if event is not None:
+            self._seen_moving = False
             self._enter_search(event)
         return self._emit(event)
 
@@ -403,6 +407,25 @@ class FlightStack:
         S[0:2, 0:2] += (sigma_turn * span / 2) ** 2 * np.eye(2)
         S[2:4, 2:4] += sigma_turn**2 * np.eye(2)
         return float(y @ np.linalg.solve(S, y))
+
+    def _stopped_check(self) -> str:
+        """For trackers whose confidence is no evidence: "static" once a target seen moving comes to a stop.
+
+        Such a tracker's box stuck on the background, at the image centre
+        while the gimbal aims at the estimate it makes, is indistinguishable
+        from a target that braked to a halt (``occlusion`` with ``mil``: the
+        estimate slowed from 5 m/s to rest over 1-3 s while the car drove
+        on). So a stop counts as bad evidence; the loss follows after
+        ``lost_after_s``, and a recovery needs the candidate to move again.
+        """
+        lp = self.params.loss
+        v = self.kf.x[3:5]
+        speed2 = float(v @ np.linalg.solve(self.kf.P[3:5, 3:5], v))
+        if speed2 >= lp.recover_moving_chi2:
+            self._seen_moving = True
+        elif self._seen_moving and speed2 <= lp.stopped_chi2:
+            return "static"
+        return "ok"
 
     def _candidate_speed2(self) -> float:
         """Squared Mahalanobis distance of the candidate's horizontal velocity from standing still (2 dof)."""

@@ -16,7 +16,10 @@ class LossParams:
     accel_window_s: float = 1.0  # the estimate's velocity change is checked over spans up to this, s
     accel_slack_mps: float = 0.3  # velocity noise of the estimate allowed on top of the target's top acceleration, m/s
     max_range_m: float = 150.0  # a measurement implying a target farther than this is implausible, m
-    size_ratio_max: float = 3.0  # box size may differ from the prior's at the implied range by this factor
+    size_ratio_max: float = 3.0  # the box's larger side may be up to this times the prior's size at its range
+    # ... and down to this times the prior's smallest extent: a tracker whose scale collapsed onto a part of the car
+    # is not tracking the car (on-target boxes in the loss-detection grid: 1.55 m and up; the car's 1.5 m x 0.8)
+    size_ratio_min: float = 0.8
     recover_confidence: float = 0.6  # while lost, only measurements at least this confident count, 0-1
     recover_after_s: float = 1.0  # evidence of the target for this long (frame time) -> recovered, s
     recover_after_found_only_s: float = 2.0  # the same for trackers whose confidence is no evidence (found/lost), s
@@ -26,6 +29,9 @@ class LossParams:
     recover_size_ratio: float = 1.5  # a candidate's box size at its range may differ from the target's by this factor
     recover_gate_chi2: float = 13.3  # candidate vs predicted motion: squared Mahalanobis distance (x, y, vx, vy; ~99 %)
     recover_moving_chi2: float = 9.2  # found/lost trackers: the candidate's speed must differ from 0 by this (2 dof, 99 %)
+    # found/lost trackers: once the target was seen moving (speed beyond recover_moving_chi2 from 0), an estimate
+    # that comes to a stop (within this of 0, 2 dof) is bad: their box stuck on the background looks exactly like it
+    stopped_chi2: float = 1.0
 
 
 @dataclass(frozen=True)

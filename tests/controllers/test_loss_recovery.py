@@ -104,6 +104,28 @@ def test_a_box_centred_off_the_image_is_no_measurement():
     assert stack.hypothesis(off)[2] == "implausible: outside the image"
 
 
+def test_a_box_too_small_for_the_car_is_no_measurement():
+    stack, plant = _stack()
+    prior = stack.params.prior.car
+    lo = prior.min_size_m * stack.params.loss.size_ratio_min  # 1.2 m: a tracker's scale collapsed onto a part
+    assert stack.hypothesis(measure(stack.platform, plant, car(0.0), 1.1 * lo, 1.0))[2] == "ok"
+    assert stack.hypothesis(measure(stack.platform, plant, car(0.0), 0.9 * lo, 1.0))[2] == "implausible: box size"
+
+
+@pytest.mark.parametrize("evidence", [True, False])
+def test_a_found_only_target_that_stops_is_lost_and_a_scored_one_is_not(evidence):
+    stack, plant = _stack(evidence)
+    fast = lambda t: np.array([6.0 * t, 0.0, CAR])  # noqa: E731 - seen moving at 6 m/s
+    events, _ = _feed(stack, plant, 0.0, 3.0, fast)
+    assert not events
+    # the box stays where the car was at 3 s: the car stopped, or a found/lost tracker stuck to the road
+    events, verdicts = _feed(stack, plant, 3.0, 2.5, lambda t: fast(3.0))
+    if evidence:
+        assert not events and "static" not in verdicts
+    else:
+        assert [(e.kind, e.reason) for e in events] == [("lost", "static")] and events[0].frame_time < 3.0 + 2.0
+
+
 def test_a_weak_confidence_never_starts_a_recovery():
     stack, plant = _stack()
     _lose(stack, plant)

@@ -254,6 +254,8 @@ _RANGES: tuple[tuple[str, Any, str], ...] = (
     ("flight.loss.accel_slack_mps", *_in(0, 10, "m/s")),
     ("flight.loss.max_range_m", *_in(0, 2000, "m", **_POSITIVE)),
     ("flight.loss.size_ratio_max", *_in(1, 100)),
+    ("flight.loss.size_ratio_min", *_in(0, 1, lo_open=True)),
+    ("flight.loss.stopped_chi2", *_in(0, 1000)),
     ("flight.loss.recover_confidence", *_in(0, 1)),
     ("flight.loss.recover_after_s", *_in(0, 60, "s")),
     ("flight.loss.recover_after_found_only_s", *_in(0, 60, "s")),

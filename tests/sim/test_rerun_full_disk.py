@@ -50,16 +50,26 @@ def test_a_failed_write_is_kept_named_and_the_pipe_still_drains(tmp_path):
 
 @pytest.mark.rendering
 def test_a_run_whose_log_fills_its_disk_ends_with_one_line_and_exit_2(tmp_path):
-    """``uavtrack run`` with a 2.6 MB file-size limit: the static scene fits, the frames soon do not."""
-    limit = 2_600_000
+    """``uavtrack run`` with a file-size limit 30 kB past a 0.1 s log: the static scene fits, the frames soon do not.
+
+    The limit is measured, not fixed: on a busy CPU the encoder drops video
+    frames, so a 10 s log can be far smaller than on an idle one. The frames'
+    boxes, scalars and poses alone (a few hundred bytes a frame) pass 30 kB.
+    """
+    def run(out, duration, preexec_fn=None):
+        return subprocess.run([sys.executable, "-m", "sim.cli", "run", "chase_car", "--tracker", "oracle",
+                               "--duration", duration, "--out", str(out), "--quiet"], capture_output=True, text=True,
+                              timeout=600, preexec_fn=preexec_fn)
+
+    short = run(tmp_path / "short", "0.1")
+    assert short.returncode == 0, short.stderr
+    limit = (tmp_path / "short" / "run.rrd").stat().st_size + 30_000
 
     def limited():
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit, resource.RLIM_INFINITY))
 
     out = tmp_path / "run"
-    res = subprocess.run([sys.executable, "-m", "sim.cli", "run", "chase_car", "--tracker", "oracle", "--duration", "10",
-                          "--out", str(out), "--quiet"], capture_output=True, text=True, timeout=600,
-                         preexec_fn=limited)
+    res = run(out, "10", limited)
     lines = [ln for ln in res.stderr.splitlines() if ln.strip()]
     assert res.returncode == 2, res.stderr
     assert len(lines) == 1 and str(out / "run.rrd") in lines[0] and "File too large" in lines[0], res.stderr

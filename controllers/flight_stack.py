@@ -348,7 +348,7 @@ class FlightStack:
         In order: confident enough (``recover_confidence``); within reach of
         the estimate at the loss at the target's top speed ("gate"); a box
         whose size at its range agrees with the target's size while it was
-        tracked ("size"); then it joins the candidate track (a new one when it
+        tracked and is no smaller than the prior's smallest extent ("size"); then it joins the candidate track (a new one when it
         is not consistent with it), and that track's position and velocity
         must agree with the target's motion predicted since the loss
         ("motion"). For a tracker whose confidence is no evidence, the
@@ -368,8 +368,12 @@ class FlightStack:
             cand.reset()
             return "gate"
         extent = self._extent_of(m, position)
-        if math.isfinite(extent) and math.isfinite(self._extent_m):
-            if not 1.0 / lp.recover_size_ratio <= extent / self._extent_m <= lp.recover_size_ratio:
+        if math.isfinite(extent):
+            # the target's size: what it had while tracked, and at least the prior's smallest extent (a scale that
+            # collapsed onto a part of the target shrinks the remembered size with it)
+            remembered = not math.isfinite(self._extent_m) or (
+                1.0 / lp.recover_size_ratio <= extent / self._extent_m <= lp.recover_size_ratio)
+            if not (remembered and extent >= self.target.min_size_m):
                 cand.reset()
                 return "size"
         consistent = False

@@ -425,7 +425,7 @@ class FlightStack:
         lp = self.params.loss
         v = self.kf.x[3:5]
         speed2 = float(v @ np.linalg.solve(self.kf.P[3:5, 3:5], v))
-        if speed2 >= lp.recover_moving_chi2:
+        if speed2 >= lp.moving_chi2:
             self._seen_moving = True
         elif self._seen_moving and speed2 <= lp.stopped_chi2:
             return "static"

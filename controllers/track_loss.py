@@ -16,7 +16,7 @@ class LossParams:
     accel_window_s: float = 1.0  # the estimate's velocity change is checked over spans up to this, s
     accel_slack_mps: float = 0.3  # velocity noise of the estimate allowed on top of the target's top acceleration, m/s
     max_range_m: float = 150.0  # a measurement implying a target farther than this is implausible, m
-    size_ratio_max: float = 3.0  # the box's larger side may be up to this times the prior's size at its range
+    size_ratio_max: float = 2.0  # the box's larger side may be up to this times the prior's size at its range
     # ... and down to this times the prior's smallest extent: a tracker whose scale collapsed onto a part of the car
     # is not tracking the car (on-target boxes in the loss-detection grid: 1.55 m and up; the car's 1.5 m x 0.8)
     size_ratio_min: float = 0.8
@@ -29,8 +29,10 @@ class LossParams:
     recover_size_ratio: float = 1.5  # a candidate's box size at its range may differ from the target's by this factor
     recover_gate_chi2: float = 13.3  # candidate vs predicted motion: squared Mahalanobis distance (x, y, vx, vy; ~99 %)
     recover_moving_chi2: float = 9.2  # found/lost trackers: the candidate's speed must differ from 0 by this (2 dof, 99 %)
-    # found/lost trackers: once the target was seen moving (speed beyond recover_moving_chi2 from 0), an estimate
-    # that comes to a stop (within this of 0, 2 dof) is bad: their box stuck on the background looks exactly like it
+    # found/lost trackers: once the target was seen moving (its estimated speed this far from 0, 2 dof: about
+    # 2.6 m/s with the filter's 1.3 m/s velocity noise), an estimate that comes to a stop (within stopped_chi2 of 0:
+    # about 1.3 m/s) is bad: their box stuck on the background looks exactly like it
+    moving_chi2: float = 4.0
     stopped_chi2: float = 1.0
 
 

@@ -177,6 +177,7 @@ _RANGES: tuple[tuple[str, Any, str], ...] = (
     ("flight.loss.size_ratio_max", lambda v: v >= 1, "must be >= 1"),
     ("flight.loss.size_ratio_min", lambda v: 0 < v <= 1, "must be in (0, 1]"),
     ("flight.loss.stopped_chi2", lambda v: v >= 0, "must be >= 0"),
+    ("flight.loss.moving_chi2", lambda v: v >= 0, "must be >= 0"),
     ("flight.loss.recover_gate_m", lambda v: v > 0, "must be positive"),
     *((f"flight.prior.{kind}.{key}", lambda v: v > 0, "must be positive") for kind in ("car", "person", "drone")
       for key in ("size_m", "min_size_m", "max_speed_mps", "max_accel_mps2", "min_turn_radius_m",

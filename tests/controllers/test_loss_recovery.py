@@ -63,8 +63,8 @@ def _lose(stack: FlightStack, plant: Plant) -> float:
 def test_a_box_of_the_wrong_size_is_refused_and_the_right_one_recovers_after_the_required_time(evidence):
     stack, plant = _stack(evidence)
     _lose(stack, plant)
-    # on the car where it drove, but 2.5 times its size at that range: not the car
-    events, verdicts = _feed(stack, plant, 4.0, 2.5, car, size_m=2.5 * SIZE)
+    # on the car where it drove, but 1.8 times its size at that range (plausible for a car, not for this one)
+    events, verdicts = _feed(stack, plant, 4.0, 2.5, car, size_m=1.8 * SIZE)
     assert not events and set(verdicts) == {"size"}
     events, _ = _feed(stack, plant, 6.5, 3.0, car)
     assert [e.kind for e in events] == ["recovered"]

@@ -348,7 +348,8 @@ class FlightStack:
         In order: confident enough (``recover_confidence``); within reach of
         the estimate at the loss at the target's top speed ("gate"); a box
         whose size at its range agrees with the target's size while it was
-        tracked and is no smaller than the prior's smallest extent ("size"); then it joins the candidate track (a new one when it
+        tracked and is at least ``recover_min_size_fraction`` of the prior's
+        size ("size"); then it joins the candidate track (a new one when it
         is not consistent with it), and that track's position and velocity
         must agree with the target's motion predicted since the loss
         ("motion"). For a tracker whose confidence is no evidence, the
@@ -369,11 +370,11 @@ class FlightStack:
             return "gate"
         extent = self._extent_of(m, position)
         if math.isfinite(extent):
-            # the target's size: what it had while tracked, and at least the prior's smallest extent (a scale that
-            # collapsed onto a part of the target shrinks the remembered size with it)
+            # the target's size: what it had while tracked, and most of the prior's (a scale that collapsed onto a
+            # part of the target shrinks the remembered size with it)
             remembered = not math.isfinite(self._extent_m) or (
                 1.0 / lp.recover_size_ratio <= extent / self._extent_m <= lp.recover_size_ratio)
-            if not (remembered and extent >= self.target.min_size_m):
+            if not (remembered and extent >= lp.recover_min_size_fraction * self.target.size_m):
                 cand.reset()
                 return "size"
         consistent = False

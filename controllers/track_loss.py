@@ -27,6 +27,9 @@ class LossParams:
     recover_gate_m: float = 4.0  # while lost: radius around the last estimate at the moment of loss, m,
     # widened by the target's top speed times the time since the loss
     recover_size_ratio: float = 1.5  # a candidate's box size at its range may differ from the target's by this factor
+    # ... and its larger side must be at least this fraction of the prior's largest extent (car 2.2 m): a tracker
+    # whose scale collapsed onto a part of the car shrinks the remembered size with it
+    recover_min_size_fraction: float = 0.5
     recover_gate_chi2: float = 13.3  # candidate vs predicted motion: squared Mahalanobis distance (x, y, vx, vy; ~99 %)
     recover_moving_chi2: float = 9.2  # found/lost trackers: the candidate's speed must differ from 0 by this (2 dof, 99 %)
     # found/lost trackers: once the target was seen moving (its estimated speed this far from 0, 2 dof: about

@@ -170,6 +170,7 @@ _RANGES: tuple[tuple[str, Any, str], ...] = (
     ("flight.loss.recover_after_s", lambda v: v >= 0, "must be >= 0"),
     ("flight.loss.recover_after_found_only_s", lambda v: v >= 0, "must be >= 0"),
     ("flight.loss.recover_size_ratio", lambda v: v >= 1, "must be >= 1"),
+    ("flight.loss.recover_min_size_fraction", lambda v: 0 <= v <= 1, "must be in [0, 1]"),
     ("flight.loss.recover_gate_chi2", lambda v: v > 0, "must be positive"),
     ("flight.loss.recover_moving_chi2", lambda v: v >= 0, "must be >= 0"),
     ("flight.loss.gate_chi2", lambda v: v > 0, "must be positive"),

@@ -78,9 +78,9 @@ def test_a_box_of_the_wrong_size_is_refused_and_the_right_one_recovers_after_the
     assert stack.mode == "chase" and np.linalg.norm(stack.kf.velocity - [3.0, 0.0, 0.0]) < 0.8
 
 
-def test_a_box_smaller_than_any_side_of_the_car_does_not_recover_even_if_it_was_tracked_so():
+def test_a_box_much_smaller_than_the_car_does_not_recover_even_if_it_was_tracked_so():
     stack, plant = _stack()
-    small = 1.4  # m: above the tracking floor (0.8 x 1.5 m), below the car's smallest extent (a collapsed scale)
+    small = 1.6  # m: above the tracking floor (0.8 x 1.5 m), below half the car's 4.4 m (a collapsed scale)
     events, verdicts = _feed(stack, plant, 0.0, 3.0, car, size_m=small)
     assert not events and verdicts[-1] == "ok"
     _feed(stack, plant, 3.0, 1.0, lambda t: np.array([9.0, 25.0, CAR]))

@@ -349,7 +349,8 @@ class FlightStack:
         In order: confident enough (``recover_confidence``); within reach of
         the estimate at the loss at the target's top speed ("gate"); a box
         whose size at its range agrees with the target's size while it was
-        tracked ("size"); then it joins the candidate track (a new one when it
+        tracked and is at least ``recover_min_size_fraction`` of the prior's
+        size ("size"); then it joins the candidate track (a new one when it
         is not consistent with it), and that track's position and velocity
         must agree with the target's motion predicted since the loss
         ("motion"). For a tracker whose confidence is no evidence, the
@@ -369,8 +370,12 @@ class FlightStack:
             cand.reset()
             return "gate"
         extent = self._extent_of(m, position)
-        if math.isfinite(extent) and math.isfinite(self._extent_m):
-            if not 1.0 / lp.recover_size_ratio <= extent / self._extent_m <= lp.recover_size_ratio:
+        if math.isfinite(extent):
+            # the target's size: what it had while tracked, and most of the prior's (a scale that collapsed onto a
+            # part of the target shrinks the remembered size with it)
+            remembered = not math.isfinite(self._extent_m) or (
+                1.0 / lp.recover_size_ratio <= extent / self._extent_m <= lp.recover_size_ratio)
+            if not (remembered and extent >= lp.recover_min_size_fraction * self.target.size_m):
                 cand.reset()
                 return "size"
         consistent = False
@@ -422,7 +427,7 @@ class FlightStack:
         lp = self.params.loss
         v = self.kf.x[3:5]
         speed2 = float(v @ np.linalg.solve(self.kf.P[3:5, 3:5], v))
-        if speed2 >= lp.recover_moving_chi2:
+        if speed2 >= lp.moving_chi2:
             self._seen_moving = True
         elif self._seen_moving and speed2 <= lp.stopped_chi2:
             return "static"

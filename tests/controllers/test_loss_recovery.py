@@ -63,8 +63,8 @@ def _lose(stack: FlightStack, plant: Plant) -> float:
 def test_a_box_of_the_wrong_size_is_refused_and_the_right_one_recovers_after_the_required_time(evidence):
     stack, plant = _stack(evidence)
     _lose(stack, plant)
-    # on the car where it drove, but 2.5 times its size at that range: not the car
-    events, verdicts = _feed(stack, plant, 4.0, 2.5, car, size_m=2.5 * SIZE)
+    # on the car where it drove, but 1.8 times its size at that range (plausible for a car, not for this one)
+    events, verdicts = _feed(stack, plant, 4.0, 2.5, car, size_m=1.8 * SIZE)
     assert not events and set(verdicts) == {"size"}
     events, _ = _feed(stack, plant, 6.5, 3.0, car)
     assert [e.kind for e in events] == ["recovered"]
@@ -76,6 +76,17 @@ def test_a_box_of_the_wrong_size_is_refused_and_the_right_one_recovers_after_the
     after = events[0].frame_time - 6.5
     assert needed - 1 / FRAME_HZ <= after <= needed + (2.5 / FRAME_HZ if evidence else 1.0)
     assert stack.mode == "chase" and np.linalg.norm(stack.kf.velocity - [3.0, 0.0, 0.0]) < 0.8
+
+
+def test_a_box_much_smaller_than_the_car_does_not_recover_even_if_it_was_tracked_so():
+    stack, plant = _stack()
+    small = 1.6  # m: above the tracking floor (0.8 x 1.5 m), below half the car's 4.4 m (a collapsed scale)
+    events, verdicts = _feed(stack, plant, 0.0, 3.0, car, size_m=small)
+    assert not events and verdicts[-1] == "ok"
+    _feed(stack, plant, 3.0, 1.0, lambda t: np.array([9.0, 25.0, CAR]))
+    assert stack.policy.lost
+    events, verdicts = _feed(stack, plant, 4.0, 2.0, car, size_m=small)
+    assert not events and set(verdicts) == {"size"}
 
 
 def test_a_confident_box_moving_against_the_predicted_motion_is_no_recovery():

@@ -2,7 +2,7 @@
 
 Usage::
 
-    python benchmarks/leaderboard.py [--real DIR] [--sim DIR | --export-sim DIR [--frames N]]
+    python benchmarks/leaderboard.py [--real DIR] [--sim DIR | --export-sim DIR [--frames N] | --scores JSON]
         [--studies docs/studies/vibration,docs/studies/viewpoint] [--trackers cpcf,cpcf_paper,srdcf,nanotrack,mil]
         [--out docs/leaderboard]
 
@@ -21,6 +21,9 @@ Under the table: Kendall's tau between the ranking by mean AUC on real frames an
 With five trackers tau moves in steps of 0.2, so read the interval, not the point.
 
 Writes ``OUT.md`` (the table) and ``OUT.json`` (every per-sequence figure) when ``--out`` is given.
+``--scores JSON`` takes the real and simulated scores from such an ``OUT.json`` instead of tracking again (they
+do not depend on the flight stack: the exports are oracle-steered), so a study that grew only refreshes its
+columns; the JSON then records where its scores came from.
 """
 
 from __future__ import annotations
@@ -147,11 +150,25 @@ def main() -> int:
     parser.add_argument("--studies", default="docs/studies/vibration,docs/studies/viewpoint")
     parser.add_argument("--trackers", default="cpcf,cpcf_paper,srdcf,nanotrack,mil")
     parser.add_argument("--out", help="write OUT.md and OUT.json")
+    parser.add_argument("--scores", metavar="JSON", help="real and simulated scores from an earlier OUT.json")
     args = parser.parse_args()
+    trackers = args.trackers.split(",")
+    if args.scores:
+        try:
+            earlier = json.loads(Path(args.scores).read_text())
+            real, sim = earlier["real"], earlier["sim"]
+            scores_from = earlier.get("scores_from") or str(args.scores)
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            print(f"leaderboard: --scores {args.scores}: not a leaderboard JSON ({exc})", file=sys.stderr)
+            return 2
+        missing = [t for t in trackers if t not in real or t not in sim]
+        if missing:
+            print(f"leaderboard: --scores {args.scores}: no scores for {', '.join(missing)}", file=sys.stderr)
+            return 2
+        return _write(args, trackers, real, sim, scores_from)
     if not args.real:
         print("leaderboard: pass --real or set UAVTRACK_UAV123", file=sys.stderr)
         return 2
-    trackers = args.trackers.split(",")
     sim_dir = args.sim
     if args.export_sim:
         export_stress_scenes(Path(args.export_sim), args.frames)
@@ -164,6 +181,11 @@ def main() -> int:
     real = score_folder(args.real, trackers)
     print(f"simulated frames: {sim_dir}", flush=True)
     sim = score_folder(sim_dir, trackers)
+    return _write(args, trackers, real, sim, None)
+
+
+def _write(args, trackers: list[str], real: dict, sim: dict, scores_from: str | None) -> int:
+    """The table from the scores and the study folders; OUT.md and OUT.json when ``--out`` is given."""
     studies = [Path(s) for s in args.studies.split(",") if s and (Path(s) / "runs").is_dir()]
     study_figs = {s.name: study_columns(s, trackers) for s in studies}
 
@@ -196,7 +218,7 @@ def main() -> int:
         out.parent.mkdir(parents=True, exist_ok=True)
         out.with_suffix(".md").write_text(table + "\n")
         out.with_suffix(".json").write_text(json.dumps(
-            {"real": real, "sim": sim, "kendall_tau": {"tau": tau, "low": low, "high": high},
+            {"real": real, "sim": sim, "scores_from": scores_from, "kendall_tau": {"tau": tau, "low": low, "high": high},
              "studies": {k: {"level": lv, "figures": {t: list(f) for t, f in figs.items()}}
                          for k, (lv, figs) in study_figs.items()}}, indent=1))
     return 0

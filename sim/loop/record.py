@@ -247,6 +247,7 @@ def summarise(rec: RunRecord) -> dict:
     dt = 1.0 / cfg.rates.camera_hz
     losses = [e for e in rec.events if e["kind"] == "lost"]
     sim_s = n * dt
+    render_med = float(np.median(rec._render_times)) if len(rec._render_times) else 0.0
     track_med = float(np.median(rec._track_times)) if len(rec._track_times) else 0.0
     split = {**rec._split, "physics": rec.physics_seconds}
     summary = {
@@ -275,7 +276,7 @@ def summarise(rec: RunRecord) -> dict:
             "wall_seconds": rec.wall_seconds,
             "realtime_factor": sim_s / rec.wall_seconds if rec.wall_seconds > 0 else None,
             "tracker_fps": 1.0 / track_med if track_med > 0 else None,
-            "render_fps": float(1.0 / np.median(rec._render_times)) if len(rec._render_times) else None,
+            "render_fps": 1.0 / render_med if render_med > 0 else None,
             "physics_seconds": rec.physics_seconds,
             "split_seconds": split,
         },

@@ -48,7 +48,7 @@ from typing import Any, Literal
 from scenes.loader import MAX_DURATION_S, SCENES_DIR, SceneError, load_scene
 from sim.seeds import MAX_SEED
 
-from . import stats
+from . import machine, stats
 from .pool import StopSignals, SweepWarning, WorkerPool, usable_cores
 
 INTERRUPTED = "interrupted"  # the runner's error for a run stopped by a signal: such a run has no record
@@ -457,6 +457,11 @@ def _run(sweep: Sweep, out: Path, workers: int, ray_address: str | None, progres
     code = code_provenance()
     runs_dir = out / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
+    here, recorded = machine.record(out)
+    if recorded is not None and recorded["numeric"] != here["numeric"]:
+        warnings.warn(f"{out / machine.FILE}: this machine computes floating point differently from the one the "
+                      "study's earlier runs were made on, so its runs are not bit-identical to theirs", SweepWarning,
+                      stacklevel=2)
     specs = sweep.runs()
     results: dict[str, dict] = {}
     for spec in specs:

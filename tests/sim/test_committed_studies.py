@@ -5,6 +5,11 @@ A change that moves closed-loop numbers fails here, and the studies under
 (``docs/notes/stats.md``). The run flown again is a non-``mil`` one (OpenCV's
 MIL cannot be seeded), ``srdcf`` first since it is the cheapest, on the
 lowest seed and the first grid cell.
+
+Bit-identity holds on one kind of machine: where this machine's
+floating-point fingerprint differs from the one recorded with the study
+(``platform.json``, :mod:`sim.experiments.machine`), the replay cannot be
+expected to match, and the test says so as an expected failure.
 """
 
 from __future__ import annotations
@@ -40,8 +45,16 @@ def test_there_is_a_committed_study():
 @pytest.mark.rendering
 @pytest.mark.parametrize("study", _studies())
 def test_a_committed_run_is_reproduced_by_this_code(study):
+    from sim.experiments import machine
     from sim.experiments.sweep import RunSpec, execute
 
+    recorded = machine.read(STUDIES / study)
+    assert recorded is not None, f"docs/studies/{study}/{machine.FILE}: missing; the study's machine is unknown"
+    here = machine.fingerprint()["numeric"]
+    if here != recorded["numeric"]:
+        differ = sorted(k for k in here if here[k] != recorded["numeric"].get(k))
+        pytest.xfail(f"docs/studies/{study}: this machine computes floating point differently ({', '.join(differ)}) "
+                     "from the one the study ran on, so its runs cannot be replayed bit for bit here")
     rec = _record_to_replay(study)
     spec = RunSpec(rec["base_scene"], tuple(sorted(rec["params"].items())), rec["tracker"], rec["seed"],
                    rec["duration_s"])

@@ -802,3 +802,23 @@ def test_check_trackers_turns_any_build_failure_into_one_line(monkeypatch):
         check_trackers(["oracle", "cpcf"])
     with pytest.raises(TrackerError, match=r"^tracker 'mil' cannot be built, .*: RuntimeError: cv2 exploded$"):
         check_trackers(["mil"])
+
+
+def test_a_sweep_records_its_machine_and_warns_when_a_later_one_computes_differently(tmp_path):
+    import sim.experiments.machine as machine
+    from sim.experiments.pool import SweepWarning
+
+    sw = load_sweep(_sweep_file(tmp_path, duration=0.2, noise="[0.0]"))
+    out = tmp_path / "out"
+    (out / "runs").mkdir(parents=True)
+    here, recorded = machine.record(out)
+    assert recorded is None and machine.read(out) == json.loads(json.dumps(here))
+    other = {**here, "numeric": {**here["numeric"], "opencv": "0" * 16}}
+    (out / machine.FILE).write_text(json.dumps(other))
+    for spec in sw.runs():  # every run done: the sweep only checks the machine and writes its tables
+        (out / "runs" / f"{spec.run_id}.json").write_text(json.dumps(
+            {"run_id": spec.run_id, "ok": False, "error": "x", "outcome": "error", "tracker": spec.tracker,
+             "seed": spec.seed, "params": dict(spec.params), "base_scene": spec.base_scene}))
+    with pytest.warns(SweepWarning, match="computes floating point differently"):
+        run_sweep(sw, out, workers=1)
+    assert machine.read(out)["numeric"]["opencv"] == "0" * 16  # the first machine's record is kept

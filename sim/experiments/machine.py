@@ -13,6 +13,8 @@ study folder whose runs were made on this machine (a sweep writes it itself).
 
 from __future__ import annotations
 
+import copy
+import functools
 import hashlib
 import json
 import platform as _platform
@@ -67,18 +69,12 @@ def _accumulate(x: np.ndarray) -> np.ndarray:
 def _numba_part() -> str:
     from numba import njit
 
-    global _accumulate_jit
-    if _accumulate_jit is None:
-        _accumulate_jit = njit(cache=True)(_accumulate)  # compiled for this CPU, cached like the trackers' kernels
-    return _digest(_accumulate_jit(np.linspace(-4.0, 4.0, 2049)))
-
-
-_accumulate_jit = None
-_fingerprint: dict | None = None
+    kernel = njit(cache=True)(_accumulate)  # compiled for this CPU, cached on disk like the trackers' kernels
+    return _digest(kernel(np.linspace(-4.0, 4.0, 2049)))
 
 
 def fingerprint() -> dict:
-    """This machine's floating-point fingerprint and what it runs on.
+    """This machine's floating-point fingerprint and what it runs on (measured once per process).
 
     Returns
     -------
@@ -86,11 +82,13 @@ def fingerprint() -> dict:
         ``numeric``: one hash per library path (``numpy``, ``opencv``,
         ``numba``); machines with equal ``numeric`` compute the same bits
         there. ``machine``: CPU architecture, Python and library versions,
-        for the reader (not compared).
+        for the reader (not compared). A copy the caller may change.
     """
-    global _fingerprint
-    if _fingerprint is not None:
-        return json.loads(json.dumps(_fingerprint))
+    return copy.deepcopy(_measure())
+
+
+@functools.cache
+def _measure() -> dict:
     import cv2
     import numba
 
@@ -99,11 +97,10 @@ def fingerprint() -> dict:
         mujoco_version = mujoco.__version__
     except ImportError:
         mujoco_version = None
-    _fingerprint = {"numeric": {"numpy": _numpy_part(), "opencv": _opencv_part(), "numba": _numba_part()},
-                    "machine": {"arch": _platform.machine(), "cpu": _cpu_model(), "python": _platform.python_version(),
-                                "numpy": np.__version__, "opencv": cv2.__version__, "numba": numba.__version__,
-                                "mujoco": mujoco_version}}
-    return json.loads(json.dumps(_fingerprint))
+    return {"numeric": {"numpy": _numpy_part(), "opencv": _opencv_part(), "numba": _numba_part()},
+            "machine": {"arch": _platform.machine(), "cpu": _cpu_model(), "python": _platform.python_version(),
+                        "numpy": np.__version__, "opencv": cv2.__version__, "numba": numba.__version__,
+                        "mujoco": mujoco_version}}
 
 
 def _cpu_model() -> str | None:

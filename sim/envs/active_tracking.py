@@ -7,14 +7,14 @@ cascade (:class:`controllers.velocity_command.VelocityCommand`) and the
 physics runs at its own rate; then the next frame is captured and its ground
 truth measured. The world, the sensors, the truth and the per-frame figures
 are the runner's own (:mod:`sim.world`, :mod:`sim.sensors`,
-:func:`sim.loop.runner.frame_row`).
+:func:`sim.loop.runner.frame_row`), and so is the frame interval that flies
+and exposes them (:class:`sim.loop.frame_interval.FrameInterval`).
 """
 
 from __future__ import annotations
 
 import copy
 import math
-import time
 from collections import deque
 from dataclasses import replace
 from pathlib import Path
@@ -28,9 +28,10 @@ from controllers.flight_stack import Telemetry, VehicleState
 from controllers.velocity_command import VelocityCommand, heading_yaw, world_to_heading
 from scenes.loader import MAX_RESOLUTION_PX, load_scene
 
+from ..loop.frame_interval import FlightTimes, FrameInterval, vehicle_state
 from ..loop.frame_row import row_values
 from ..loop.oracle import Oracle
-from ..loop.runner import airspace_of, frame_row, platform_of, vehicle_state
+from ..loop.runner import airspace_of, frame_row, platform_of
 from ..loop.tracker_process import InlineTracker
 from ..seeds import MAX_SEED
 from ..sensors.camera import Intrinsics, check_gl, intrinsics_of
@@ -118,9 +119,12 @@ class ActiveTrackingEnv(gymnasium.Env):
     (None where the CSV has NaN; the wall-time columns are in
     :attr:`timing` instead), and ``truth`` (box, visible fraction,
     in-frame), ``envelope_override`` (the safety envelope changed the
-    commanded set-point during the step), ``navigation`` (the vehicle's own
-    state estimate at the exposure: what a real vehicle knows of itself),
-    ``reward_terms``, ``out_of_view_s``, ``crash`` (None or the reason) and
+    commanded set-point during the step), ``vehicle_state`` (the
+    simulator's exact vehicle state at the exposure: ``t``, ``position``,
+    ``velocity``, ``rotation``, ``body_rates``, ``gimbal``, ``cam_pos``,
+    ``cam_rot``, as in :class:`controllers.flight_stack.VehicleState`; not an
+    estimate: no navigation error is modelled, and ``uavtrack run``'s flight
+    stack flies on the same state), ``reward_terms``, ``out_of_view_s``, ``crash`` (None or the reason) and
     ``seed``.
     """
 
@@ -223,6 +227,8 @@ class ActiveTrackingEnv(gymnasium.Env):
         self._truth = GroundTruth(w.model, w.target_body, w.target_geoms, w.truth_camera_id, K,
                                   visibility=cfg.truth.visibility)
         self._parts.append(self._truth)
+        captures = [self._obs_capture] + ([self._frame_capture] if self._frame_capture is not None else [])
+        self._interval = FrameInterval(w, captures, self._truth)
         self._tracking = build_tracker(self.tracker, self.cn_table)
         if self._tracking is not None:
             self._parts.append(self._tracking)
@@ -230,8 +236,6 @@ class ActiveTrackingEnv(gymnasium.Env):
         self._command = VelocityCommand(cfg.flight, self.platform, self.airspace)
         self._command.reset(vehicle_state(w, 0.0))
         r = cfg.rates
-        self._cpf = r.control_hz // r.camera_hz
-        self._phys_per_ctrl = r.physics_hz // r.control_hz
         self._lost_frames = math.ceil(self.lost_after_s * r.camera_hz - 1e-9)
         self._target_prior = cfg.flight.prior.of(cfg.target.kind)
         self._results: deque = deque(maxlen=self.track_delay_frames + 1)
@@ -265,47 +269,28 @@ class ActiveTrackingEnv(gymnasium.Env):
 
     def _fly(self, rates: np.ndarray, velocity: np.ndarray, yaw_rate: float) -> bool:
         """The control steps and physics of one frame interval; True if the envelope overrode the command."""
-        w, cmd = self.world, self._command
-        dt = 1.0 / self.cfg.rates.control_hz
-        hook = self._on_physics_step if self._obs_capture.needs_physics_steps else None
+        cmd = self._command
         override = False
-        control_s = physics_s = 0.0
-        for c in range(self._cpf):
-            step = self._k * self._cpf + c
-            t0 = time.perf_counter()
-            out = cmd.step(vehicle_state(w, step * dt), velocity, yaw_rate, dt)
-            override |= out.overridden
-            w.set_motor_thrusts(out.motor_thrusts)
-            w.set_gimbal_rates(rates[0], rates[1])
-            t1 = time.perf_counter()
-            # every geom but the vehicle's is visual (contype 0): the movers' poses never enter the dynamics, so
-            # they move only when a render or the truth will see them (sub-exposures, or the next frame)
-            if c == self._cpf - 1 or hook is not None:
-                w.update_kinematics((step + 1) * dt)
-            w.step(self._phys_per_ctrl, on_step=hook)
-            control_s += t1 - t0
-            physics_s += time.perf_counter() - t1
-        self._gimbal_rates, self._setpoint = rates, out.setpoint_pos
-        self.timing = {"control_ms": 1e3 * control_s, "physics_ms": 1e3 * physics_s}
-        return override
+        out = None
 
-    def _on_physics_step(self, t: float) -> None:
-        for cap in self._parts:
-            if isinstance(cap, Capture):
-                cap.on_physics_step(t)
+        def control(step: int, state: VehicleState) -> tuple[np.ndarray, np.ndarray]:
+            nonlocal override, out
+            out = cmd.step(state, velocity, yaw_rate, self._interval.dt_ctrl)
+            override |= out.overridden
+            return out.motor_thrusts, rates
+
+        times = FlightTimes()
+        self._interval.fly(self._k, control, times)
+        self._gimbal_rates, self._setpoint = rates, out.setpoint_pos
+        self.timing = {"control_ms": 1e3 * times.control_s, "physics_ms": 1e3 * times.physics_s}
+        return override
 
     def _observe(self, override: bool) -> tuple[dict, dict]:
         """Capture frame ``k``, measure its truth, track it; the observation and the info."""
-        w, k = self.world, self._k
-        t = k / self.cfg.rates.camera_hz
-        w.sync_kinematics()
-        t0 = time.perf_counter()
-        small = self._obs_capture.capture(k)
-        frame = self._frame_capture.capture(k) if self._frame_capture is not None else small
-        t1 = time.perf_counter()
-        state = vehicle_state(w, t)
-        truth = self._truth.measure(w.data, state.cam_pos, state.cam_rot, w.target_state(t))
-        t2 = time.perf_counter()
+        k = self._k
+        e = self._interval.expose(k)
+        t, state, truth = e.t, e.state, e.truth
+        small, frame = e.images[0], e.images[-1]  # the observation; the tracker's frame (the same without one)
         result, track_s = self._track(k, frame, truth.box)
         self._out_frames = 0 if truth.in_frame else self._out_frames + 1
         cv2.cvtColor(small, cv2.COLOR_BGR2RGB, dst=self._image)
@@ -318,8 +303,8 @@ class ActiveTrackingEnv(gymnasium.Env):
                               gimbal_errors=_NAN2, gimbal_rates=np.array(self._gimbal_rates, float),
                               confidence=confidence, verdict="none")
         row = frame_row(k=k, t=t, truth=truth, state=state, telemetry=telemetry, result=result, confidence=confidence,
-                        chase=self.cfg.chase, brightness=float(frame[::8, ::8].mean()), render_s=t1 - t0,
-                        truth_s=t2 - t1, track_s=track_s, control_s=self.timing.get("control_ms", 0.0) / 1e3)
+                        chase=self.cfg.chase, brightness=float(frame[::8, ::8].mean()), render_s=e.render_s,
+                        truth_s=e.truth_s, track_s=track_s, control_s=self.timing.get("control_ms", 0.0) / 1e3)
         values = row_values(row)
         self.timing = {**self.timing, **{c: values.pop(c) for c in WALL_TIME_COLUMNS}}
         box = np.asarray(truth.box, float)
@@ -328,9 +313,10 @@ class ActiveTrackingEnv(gymnasium.Env):
             truth={"box": box.copy() if np.all(np.isfinite(box)) else None, "visible": info["visible"],
                    "in_frame": bool(truth.in_frame)},
             envelope_override=bool(override),
-            navigation={"t": t, "position": state.position, "velocity": state.velocity, "rotation": state.rotation,
-                        "body_rates": state.body_rates, "gimbal": np.asarray(state.gimbal, float),
-                        "cam_pos": state.cam_pos, "cam_rot": state.cam_rot},
+            vehicle_state={"t": t, "position": state.position, "velocity": state.velocity,
+                           "rotation": state.rotation, "body_rates": state.body_rates,
+                           "gimbal": np.asarray(state.gimbal, float), "cam_pos": state.cam_pos,
+                           "cam_rot": state.cam_rot},
             out_of_view_s=self._out_frames / self.cfg.rates.camera_hz, crash=None, seed=self.cfg.seed)
         self._truth_now = truth
         self._last_obs_value, self._last_info = obs, info

@@ -24,16 +24,16 @@ def stack_for(env, tracker: str) -> FlightStack:
 
 def measurement_of(row: dict, box: np.ndarray, score: float, confidence: float, available_time: float) -> Measurement:
     """The stack's measurement of the frame ``row`` (an env ``info``) describes, usable at ``available_time`` (s)."""
-    nav = row["navigation"]
+    st = row["vehicle_state"]
     return Measurement(frame_time=row["t"], available_time=available_time, box=np.asarray(box, float),
-                       score=float(score), confidence=float(confidence), cam_pos=nav["cam_pos"],
-                       cam_rot=nav["cam_rot"])
+                       score=float(score), confidence=float(confidence), cam_pos=st["cam_pos"],
+                       cam_rot=st["cam_rot"])
 
 
-def _state_of(nav: dict) -> VehicleState:
-    return VehicleState(t=nav["t"], position=nav["position"], velocity=nav["velocity"], rotation=nav["rotation"],
-                        body_rates=nav["body_rates"], gimbal=(float(nav["gimbal"][0]), float(nav["gimbal"][1])),
-                        cam_pos=nav["cam_pos"], cam_rot=nav["cam_rot"])
+def _state_of(st: dict) -> VehicleState:
+    return VehicleState(t=st["t"], position=st["position"], velocity=st["velocity"], rotation=st["rotation"],
+                        body_rates=st["body_rates"], gimbal=(float(st["gimbal"][0]), float(st["gimbal"][1])),
+                        cam_pos=st["cam_pos"], cam_rot=st["cam_rot"])
 
 
 class FlightStackPolicy:
@@ -45,8 +45,9 @@ class FlightStackPolicy:
     the action: its gimbal rates; the velocity its position loop would
     command (``pos_kp * (set-point - position) + feed-forward``) in the
     heading frame; and a yaw rate towards its heading set-point. It reads
-    only what a real vehicle has: the tracker's result (the env's ``track_*``
-    figures) and the vehicle's own navigation state (``info["navigation"]``);
+    what ``uavtrack run``'s flight stack reads: the tracker's result (the
+    env's ``track_*`` figures) and the vehicle state (``info["vehicle_state"]``,
+    the simulator's exact state, with no navigation error, as the runner's);
     the oracle alone reads the ground-truth box.
 
     Parameters
@@ -91,7 +92,7 @@ class FlightStackPolicy:
             row = self._rows[0]
             box, score, confidence = self._result(row)
             self.stack.observe(measurement_of(row, box, score, confidence, info["t"]))
-        state = _state_of(info["navigation"])
+        state = _state_of(info["vehicle_state"])
         self.stack.step(state, self._dt)
         return self._action(state, self.stack.telemetry(state.t))
 

@@ -25,6 +25,7 @@ from ..sensors.camera import check_gl, intrinsics_of
 from ..sensors.capture import Capture
 from ..sensors.truth import GroundTruth
 from ..world import SimulationDiverged, World
+from .frame_interval import FlightTimes, FrameInterval
 from .frame_row import FrameRow
 from .jitter import JitterMeter
 from .latency import LatencyQueue
@@ -96,14 +97,6 @@ def airspace_of(world: World) -> Airspace:
                     b.center[1] + b.size[1] / 2] for b in town.buildings]).reshape(-1, 4)
     roofs = np.array([b.size[2] for b in town.buildings], float)
     return Airspace(bounds=np.array([-h, h, -h, h]), footprints=fp, roofs=roofs)
-
-
-def vehicle_state(world: World, t: float) -> VehicleState:
-    """What the vehicle's own sensors say at time ``t`` (s): pose, velocity, body rates, gimbal and camera pose."""
-    cam_pos, cam_rot = world.camera_pose()
-    return VehicleState(t=t, position=world.uav_position(), velocity=world.uav_velocity(),
-                        rotation=world.uav_rotation(), body_rates=world.uav_body_rates(), gimbal=world.gimbal_angles(),
-                        cam_pos=cam_pos, cam_rot=cam_rot)
 
 
 def frame_row(*, k: int, t: float, truth, state: VehicleState, telemetry, result, confidence: float, chase,
@@ -195,7 +188,7 @@ class ClosedLoop:
         self.stack = FlightStack(cfg.flight, platform_of(w, self.K), airspace_of(w), cfg.target.kind,
                                  confidence_is_evidence=self.tracking.confidence_is_evidence)
         self.jitter = JitterMeter(w.dt) if w.vibration.active else None
-        self._camera_rots = np.empty((cfg.rates.physics_hz // cfg.rates.control_hz, 3, 3))  # one control step's
+        self.interval = FrameInterval(w, [self.capture], self.truth, self.jitter)
         self.stop_requested = False  # set from a signal handler: the run ends cleanly at the next frame boundary
         self.record: RunRecord | None = None
 
@@ -251,17 +244,9 @@ class ClosedLoop:
 
     def _expose(self, k: int) -> _Exposure:
         """Capture frame ``k`` and read everything at its exposure instant."""
-        w = self.world
-        t = k / self.cfg.rates.camera_hz
-        w.sync_kinematics()
-        t0 = time.perf_counter()
-        bgr = self.capture.capture(k)
-        t1 = time.perf_counter()
-        state = self._vehicle_state(t)
-        truth = self.truth.measure(w.data, state.cam_pos, state.cam_rot, w.target_state(t))
-        t2 = time.perf_counter()
-        return _Exposure(k=k, t=t, truth=truth, state=state, telemetry=self.stack.telemetry(t), render_s=t1 - t0,
-                         truth_s=t2 - t1, brightness=float(bgr[::8, ::8].mean()))
+        e = self.interval.expose(k)
+        return _Exposure(k=k, t=e.t, truth=e.truth, state=e.state, telemetry=self.stack.telemetry(e.t),
+                         render_s=e.render_s, truth_s=e.truth_s, brightness=float(e.images[0][::8, ::8].mean()))
 
     def _submit(self, ex: _Exposure) -> None:
         if self.options.realtime and ex.k > 0 and ex.t < self._busy_until:
@@ -296,44 +281,24 @@ class ClosedLoop:
                                            cam_rot=ex.state.cam_rot))
 
     def _fly(self, ex: _Exposure) -> None:
-        """The control steps and physics of frame ``ex.k``'s interval.
+        """The control steps and physics of frame ``ex.k``'s interval (:meth:`FrameInterval.fly`)."""
+        times = FlightTimes()
+        try:
+            self.interval.fly(ex.k, self._control_step, times)
+        finally:
+            ex.control_s += times.control_s
+            self.record.physics_seconds += times.physics_s
 
-        The target and the distractors move only at the control step that
-        ends the interval (unless sub-exposures render in between): their
-        geoms are all visual (``contype = 0``), so their poses never enter
-        the dynamics, and they are read only by the next exposure's render
-        and truth, which see the same poses as when they moved every step.
-        """
-        w, stack, cfg = self.world, self.stack, self.cfg
-        dt_ctrl = 1.0 / cfg.rates.control_hz
-        phys_per_ctrl = cfg.rates.physics_hz // cfg.rates.control_hz
-        hook = self.capture.on_physics_step if self.capture.needs_physics_steps else None
-        cams = self._camera_rots if self.jitter is not None else None
-        for c in range(self._cpf):
-            step = ex.k * self._cpf + c
-            tc = time.perf_counter()
-            for m in self._queue.due(step):
-                event = stack.observe(m)
-                if event is not None:
-                    self.record.add_event(event.as_dict())
-                    if self.observer is not None:
-                        self.observer.on_event(event.as_dict())
-            cmd = stack.step(self._vehicle_state(step * dt_ctrl), dt_ctrl)
-            w.set_motor_thrusts(cmd.motor_thrusts)
-            w.set_gimbal_rates(*cmd.gimbal_rates)
-            tp = time.perf_counter()
-            ex.control_s += tp - tc
-            if c == self._cpf - 1 or hook is not None:
-                w.update_kinematics((step + 1) * dt_ctrl)
-            try:
-                w.step(phys_per_ctrl, on_step=hook, camera_out=cams)
-            except SimulationDiverged:  # raised after all its steps: their samples still reach the meter
-                if cams is not None:
-                    self.jitter.add_block(cams)
-                raise
-            if cams is not None:
-                self.jitter.add_block(cams)
-            self.record.physics_seconds += time.perf_counter() - tp
+    def _control_step(self, step: int, state: VehicleState) -> tuple[np.ndarray, np.ndarray]:
+        """Hand the flight stack the measurements due at control step ``step``, then step it."""
+        for m in self._queue.due(step):
+            event = self.stack.observe(m)
+            if event is not None:
+                self.record.add_event(event.as_dict())
+                if self.observer is not None:
+                    self.observer.on_event(event.as_dict())
+        cmd = self.stack.step(state, self.interval.dt_ctrl)
+        return cmd.motor_thrusts, cmd.gimbal_rates
 
     def _finish(self, ex: _Exposure, image: np.ndarray | None) -> None:
         """Complete frame ``ex.k``'s row with its tracker result and hand it to the record and the observer."""
@@ -382,10 +347,6 @@ class ClosedLoop:
                 failure = failure or exc
         if failure is not None:
             raise failure
-
-    # ------------------------------------------------------------ read-outs
-    def _vehicle_state(self, t: float) -> VehicleState:
-        return vehicle_state(self.world, t)
 
 
 def write_summary(rec: RunRecord, out_dir: Path, overrides: dict | None = None, extra: dict | None = None) -> dict:

@@ -178,6 +178,7 @@ class ActiveTrackingEnv(gymnasium.Env):
         self.world: World | None = None
         self.platform = None  # controllers.flight_stack.Platform of this episode's vehicle
         self.airspace = None  # controllers.safety.Airspace of this episode's town
+        self.interval: FrameInterval | None = None  # this episode's frame interval: what each step flies and exposes
         self.timing: dict[str, float] = {}  # the last frame's wall times, ms (frames.csv's *_ms columns + physics_ms)
         self._parts: list = []  # what holds GL contexts or child state, closed at the next reset and at close()
         self._done = True
@@ -228,7 +229,7 @@ class ActiveTrackingEnv(gymnasium.Env):
                                   visibility=cfg.truth.visibility)
         self._parts.append(self._truth)
         captures = [self._obs_capture] + ([self._frame_capture] if self._frame_capture is not None else [])
-        self._interval = FrameInterval(w, captures, self._truth)
+        self.interval = FrameInterval(w, captures, self._truth)
         self._tracking = build_tracker(self.tracker, self.cn_table)
         if self._tracking is not None:
             self._parts.append(self._tracking)
@@ -275,12 +276,12 @@ class ActiveTrackingEnv(gymnasium.Env):
 
         def control(step: int, state: VehicleState) -> tuple[np.ndarray, np.ndarray]:
             nonlocal override, out
-            out = cmd.step(state, velocity, yaw_rate, self._interval.dt_ctrl)
+            out = cmd.step(state, velocity, yaw_rate, self.interval.dt_ctrl)
             override |= out.overridden
             return out.motor_thrusts, rates
 
         times = FlightTimes()
-        self._interval.fly(self._k, control, times)
+        self.interval.fly(self._k, control, times)
         self._gimbal_rates, self._setpoint = rates, out.setpoint_pos
         self.timing = {"control_ms": 1e3 * times.control_s, "physics_ms": 1e3 * times.physics_s}
         return override
@@ -288,7 +289,7 @@ class ActiveTrackingEnv(gymnasium.Env):
     def _observe(self, override: bool) -> tuple[dict, dict]:
         """Capture frame ``k``, measure its truth, track it; the observation and the info."""
         k = self._k
-        e = self._interval.expose(k)
+        e = self.interval.expose(k)
         t, state, truth = e.t, e.state, e.truth
         small, frame = e.images[0], e.images[-1]  # the observation; the tracker's frame (the same without one)
         result, track_s = self._track(k, frame, truth.box)

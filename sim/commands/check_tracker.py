@@ -26,6 +26,7 @@ spec names nothing buildable, as everywhere else).
 
 from __future__ import annotations
 
+import argparse
 import math
 import time
 from dataclasses import dataclass, field
@@ -33,8 +34,11 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
+from tracker.benchmark.metrics import overlaps
 from tracker.result import TrackResult
 from tracker.specs import TrackerSource, build, resolve
+
+NAME = "check-tracker"
 
 MIN_MEDIAN_IOU = 0.5  # a sane tracker follows an unoccluded square on texture at least this well
 FRAME_HW = (480, 640)  # the default camera's frame, px
@@ -53,6 +57,19 @@ except ImportError:  # pragma: no cover - the same rule, until tracker.confidenc
         if callable(own):
             return float(own(score))
         return 0.0 if not math.isfinite(score) else min(max(float(score), 0.0), 1.0)
+
+
+def register(subparsers) -> None:
+    check = subparsers.add_parser(NAME, help="try a tracker as the loop uses it and report each check")
+    check.add_argument("spec", help="built-in name, installed plugin name or package.module:attr")
+    check.add_argument("--no-spawn", action="store_true", help="skip building it in a spawned process")
+    check.add_argument("--cn-table", help="Color Names .npy for CPCF-family trackers")
+
+
+def run(args: argparse.Namespace) -> int:
+    source, checks = check_tracker(args.spec, spawn=not args.no_spawn, cn_table=args.cn_table or "auto")
+    print(report(source, checks))
+    return 1 if any(c.status == "FAIL" for c in checks) else 0
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -143,18 +160,6 @@ def _fmt_box(box) -> str:
     return "(" + ", ".join(f"{float(v):.2f}" for v in box) + ")"
 
 
-def _iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """IoU of (N, 4) x, y, w, h boxes; 0 where ``a`` has no box."""
-    x1, y1 = np.maximum(a[:, 0], b[:, 0]), np.maximum(a[:, 1], b[:, 1])
-    x2 = np.minimum(a[:, 0] + a[:, 2], b[:, 0] + b[:, 2])
-    y2 = np.minimum(a[:, 1] + a[:, 3], b[:, 1] + b[:, 3])
-    inter = np.clip(x2 - x1, 0, None) * np.clip(y2 - y1, 0, None)
-    union = a[:, 2] * a[:, 3] + b[:, 2] * b[:, 3] - inter
-    with np.errstate(invalid="ignore", divide="ignore"):
-        iou = inter / union
-    return np.where(np.isfinite(iou), iou, 0.0)
-
-
 def _interface(tracker, first: _Pass) -> Check:
     if first.error is not None:
         return Check(name="interface", status="FAIL", detail=first.error)
@@ -181,7 +186,7 @@ def _boxes(first: _Pass, truth: np.ndarray) -> Check:
         k = int(np.argmax(bad_size))
         return Check(name="boxes", status="FAIL",
                      detail=f"frame {k}: box {_fmt_box(on[k])} has no positive width and height")
-    iou = _iou(on[1:], truth[1:])
+    iou = overlaps(on[1:], truth[1:])
     centre = on[1:, :2] + on[1:, 2:] / 2 - (truth[1:, :2] + truth[1:, 2:] / 2)
     offset = np.nanmean(centre, axis=0) if finite[1:].any() else np.full(2, math.nan)
     detail = (f"{len(truth) - 1} frames: median IoU {np.median(iou):.2f} (min {iou.min():.2f}), "

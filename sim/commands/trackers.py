@@ -2,10 +2,22 @@
 
 from __future__ import annotations
 
+import argparse
 from dataclasses import dataclass
 
 from tracker import registry
 from tracker.specs import ENTRY_POINT_GROUP, ORACLE, TrackerSpecError, build, entry_points, resolve
+
+NAME = "trackers"
+
+
+def register(subparsers) -> None:
+    subparsers.add_parser(NAME, help="list built-in and installed trackers and whether they build here")
+
+
+def run(args: argparse.Namespace) -> int:
+    print_trackers(list_trackers())
+    return 0
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -6,7 +6,7 @@ queue is dropping the tasks not yet sent. Each worker talks to the sweep
 through its own pipe (no multiprocessing queues, so no semaphores for the
 resource tracker to report as leaked when the sweep is stopped).
 
-:class:`StopSignals` turns SIGINT and SIGTERM into a stop request. The pool
+:class:`sim.signals.StopSignals` turns SIGINT and SIGTERM into a stop request. The pool
 then stops sending tasks, asks its workers to end (SIGTERM: the worker
 interrupts its run, which closes its tracker process and renderers), waits a
 grace period and SIGKILLs what is left. A worker told to end kills its own
@@ -30,6 +30,9 @@ from dataclasses import dataclass, field
 from multiprocessing.connection import wait as wait_for_any
 from typing import Any, Callable
 
+from sim.process_exit import exit_text
+from sim.signals import StopSignals
+
 STOP_GRACE_S = 5.0  # after a stop, how long a worker may take to end its run cleanly before SIGKILL, s
 FINISH_GRACE_S = 30.0  # at the normal end, how long an idle worker may take to exit, s
 POLL_S = 0.25  # longest wait between checks for a stop request, s
@@ -50,54 +53,6 @@ def usable_cores() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except (AttributeError, OSError):
         return max(1, os.cpu_count() or 1)
-
-
-class StopSignals:
-    """SIGINT and SIGTERM request a stop of the sweep instead of killing it.
-
-    Use as a context manager around the sweep (the handlers are installed
-    only in the main thread; elsewhere it never fires). The first signal sets
-    :attr:`signum`; later ones change nothing, so the sweep's final writes are
-    never cut short. While :attr:`interruptible` is set (a run executing in
-    this process), the first signal also raises ``KeyboardInterrupt`` there,
-    which ends that run at its next frame.
-    """
-
-    def __init__(self) -> None:
-        self.signum: int | None = None
-        self.interruptible = False
-        self._previous: dict[int, Any] = {}
-
-    def __enter__(self) -> "StopSignals":
-        if threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                self._previous[sig] = signal.signal(sig, self._handle)
-        return self
-
-    def __exit__(self, *exc) -> None:
-        for sig, handler in self._previous.items():
-            signal.signal(sig, handler)
-        self._previous.clear()
-
-    def _handle(self, signum, frame) -> None:
-        if self.signum is None:
-            self.signum = signum
-            if self.interruptible:
-                self.interruptible = False
-                raise KeyboardInterrupt
-
-    @property
-    def requested(self) -> bool:
-        return self.signum is not None
-
-    @property
-    def exit_code(self) -> int:
-        """128 + the signal number: 130 for SIGINT (Ctrl-C), 143 for SIGTERM."""
-        return 128 + (self.signum if self.signum is not None else signal.SIGINT)
-
-    @property
-    def name(self) -> str:
-        return signal.Signals(self.signum).name if self.signum is not None else ""
 
 
 def _worker_main(conn, sweep_pid: int, fn_path: str, kwargs: dict) -> None:
@@ -158,20 +113,6 @@ def _worker_main(conn, sweep_pid: int, fn_path: str, kwargs: dict) -> None:
 def _stopped_on_purpose(code: int | None) -> bool:
     """Killed by, or exited after handling, a signal that someone sends to stop a process."""
     return code is not None and ((code < 0 and -code in _STOPPED_BY) or (code - 128) in _STOPPED_BY)
-
-
-def exit_text(code: int | None) -> str:
-    """A worker's exit code in words."""
-    if code is None:
-        return "still running"
-    if code < 0:
-        try:
-            return f"killed by {signal.Signals(-code).name}"
-        except ValueError:
-            return f"killed by signal {-code}"
-    if (code - 128) in _STOPPED_BY:
-        return f"ended by {signal.Signals(code - 128).name}"
-    return f"exit code {code}"
 
 
 @dataclass
@@ -288,10 +229,10 @@ class WorkerPool:
             w.proc.close()
             if w.busy and not stop.requested:
                 if _stopped_on_purpose(code):
-                    warnings.warn(f"sweep worker {pid} was {exit_text(code)} during a run; the run is not "
-                                  "recorded and the next invocation runs it", SweepWarning, stacklevel=2)
+                    warnings.warn(f"sweep worker {pid} was {exit_text(code, _STOPPED_BY)} during a run; the run "
+                                  "is not recorded and the next invocation runs it", SweepWarning, stacklevel=2)
                 else:
-                    on_death(w.task, exit_text(code))
+                    on_death(w.task, exit_text(code, _STOPPED_BY))
             if queue and not stop.requested:
                 self._spawn()
 

@@ -47,9 +47,10 @@ from typing import Any, Literal
 
 from scenes.loader import MAX_DURATION_S, SCENES_DIR, SceneError, load_scene
 from sim.seeds import MAX_SEED
+from sim.signals import StopSignals
 
 from . import machine, stats
-from .pool import StopSignals, SweepWarning, WorkerPool, usable_cores
+from .pool import SweepWarning, WorkerPool, usable_cores
 
 INTERRUPTED = "interrupted"  # the runner's error for a run stopped by a signal: such a run has no record
 Tracking = Literal["auto", "inline", "process"]
@@ -440,7 +441,7 @@ def run_sweep(sweep: Sweep, out: Path, workers: int = 1, ray_address: str | None
         check_trackers(sweep.trackers)
     own_stop = stop is None
     if own_stop:
-        stop = StopSignals().__enter__()
+        stop = StopSignals(second_interrupts=False).__enter__()
     try:
         records = _run(sweep, Path(out), workers, ray_address, progress, retry_failed, tracking, stop, reuse_builds)
     finally:

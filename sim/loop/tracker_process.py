@@ -54,6 +54,7 @@ from multiprocessing.connection import wait as wait_for_any
 
 import numpy as np
 
+from sim.process_exit import exit_text
 from tracker.confidence import confidence_is_evidence, confidence_of
 from tracker.errors import TrackerInputError
 from tracker.frames import FrameGuard
@@ -475,17 +476,6 @@ def _shutdown(proc, conn, segments, timeout_s: float) -> None:
     segments.clear()
 
 
-def _describe_exit(code: int | None) -> str:
-    if code is None:
-        return "still running"
-    if code < 0:
-        try:
-            return f"killed by {signal.Signals(-code).name}"
-        except ValueError:
-            return f"killed by signal {-code}"
-    return f"exit code {code}"
-
-
 class TrackerProcess:
     """The seam around a tracker that runs in a child process, built there from its spec.
 
@@ -712,7 +702,7 @@ class TrackerProcess:
         self.close()
 
     def __repr__(self) -> str:
-        state = "closed" if not self._finalizer.alive else _describe_exit(self._proc.exitcode)
+        state = "closed" if not self._finalizer.alive else exit_text(self._proc.exitcode)
         return f"TrackerProcess({self.name!r}, pid={self.pid}, {state}, {len(self._in_flight)} in flight)"
 
     # ------------------------------------------------------------------ helpers
@@ -727,7 +717,7 @@ class TrackerProcess:
             self._conn.send(msg)
         except (BrokenPipeError, ConnectionResetError, OSError):
             self._proc.join(1.0)
-            self._fail(f"died ({_describe_exit(self._proc.exitcode)}) before {doing}")
+            self._fail(f"died ({exit_text(self._proc.exitcode)}) before {doing}")
 
     def _receive(self, timeout_s: float, doing: str) -> tuple:
         """The child's next message; a dead or silent child becomes a RuntimeError, never a hang."""
@@ -738,14 +728,14 @@ class TrackerProcess:
                     return self._conn.recv()
                 except (EOFError, OSError):
                     self._proc.join(1.0)
-                    self._fail(f"died ({_describe_exit(self._proc.exitcode)}) while {doing}")
+                    self._fail(f"died ({exit_text(self._proc.exitcode)}) while {doing}")
             remaining = deadline - time.monotonic()
             if remaining <= 0:
                 self._fail(f"gave no answer within {timeout_s:g} s while {doing}")
             ready = wait_for_any([self._conn, self._proc.sentinel], timeout=remaining)
             if self._proc.sentinel in ready and not self._conn.poll(0):
                 self._proc.join(1.0)
-                self._fail(f"died ({_describe_exit(self._proc.exitcode)}) while {doing}")
+                self._fail(f"died ({exit_text(self._proc.exitcode)}) while {doing}")
 
     def _fail(self, what: str):
         self._broken = RuntimeError(f"tracker process for {self.name!r} (pid {self.pid}) {what}")

@@ -12,7 +12,7 @@ from scenes.loader import SceneError, list_scene_names, load_scene, scene_from_d
 from scenes.overrides import parse_assignment, parse_assignments
 from scenes.toml_out import dumps
 from sim.cli import main
-from sim.commands.scenes_show import show_scene
+from sim.commands.scenes import show_scene
 
 
 @pytest.mark.parametrize("name", list_scene_names())

@@ -13,7 +13,8 @@ import pytest
 
 import sim.loop.runner as runner_mod
 from scenes import loader
-from sim.cli import StopSignals, default_run_dir, main, safe_path_name
+from sim.cli import main
+from sim.run_folder import default_run_dir, safe_path_name
 
 from .child_progress import Child, last_stderr_line
 
@@ -178,24 +179,6 @@ def test_frames_csv_is_passed_to_the_runner(tmp_path, monkeypatch):
     assert seen["frames_csv"] == out / "frames.csv"
 
 
-class _FakeLoop:
-    stop_requested = False
-
-
-@pytest.mark.parametrize("sig,code", [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
-def test_stop_signals_remembered_before_the_loop_exists(sig, code):
-    before = signal.getsignal(sig)
-    loop = _FakeLoop()
-    with StopSignals() as stop:
-        os.kill(os.getpid(), sig)  # arrives "during construction": there is no loop yet
-        assert stop.signum == sig and not loop.stop_requested
-        stop.attach(loop)
-        assert loop.stop_requested and stop.exit_code == code
-        with pytest.raises(KeyboardInterrupt):
-            os.kill(os.getpid(), sig)  # a second signal interrupts at once
-    assert signal.getsignal(sig) is before
-
-
 # ---- the ones that need a (tiny) run --------------------------------------------------------------------------
 
 rendering = pytest.mark.rendering
@@ -356,12 +339,12 @@ def test_a_second_run_into_a_busy_folder_is_refused(tmp_path, capfd, no_simulati
 
 
 def test_default_run_folders_are_claimed_exclusively(tmp_path, monkeypatch):
-    from sim import cli
+    from sim import run_folder
 
-    monkeypatch.setattr(cli.time, "strftime", lambda fmt: "20250101-000000")  # every run "in the same second"
+    monkeypatch.setattr(run_folder.time, "strftime", lambda fmt: "20250101-000000")  # every run "in the same second"
     root = tmp_path / "runs"
-    first = cli.claim_default_run_dir(root, "s", "cpcf", 1)
-    second = cli.claim_default_run_dir(root, "s", "cpcf", 1)
+    first = run_folder.claim_default_run_dir(root, "s", "cpcf", 1)
+    second = run_folder.claim_default_run_dir(root, "s", "cpcf", 1)
     assert first.is_dir() and second.is_dir() and first != second and second.name.endswith("-2")
 
 

@@ -774,11 +774,13 @@ def _pool_task(x: int) -> int:
 
 
 def test_worker_pool_records_a_dead_worker_and_replaces_it(recwarn):
-    from sim.experiments.pool import StopSignals, SweepWarning, WorkerPool
+    from sim.experiments.pool import SweepWarning, WorkerPool
+    from sim.signals import StopSignals
 
     results, deaths = {}, {}
     pool = WorkerPool(2, f"{__name__}:_pool_task")
-    pool.run([1, 2, 3, 4, 5], on_result=results.__setitem__, on_death=deaths.__setitem__, stop=StopSignals())
+    pool.run([1, 2, 3, 4, 5], on_result=results.__setitem__, on_death=deaths.__setitem__,
+             stop=StopSignals(second_interrupts=False))
     assert results == {1: 1, 2: 4, 5: 25}  # the pool went on with new workers
     assert deaths == {3: "exit code 3"}  # a crash is recorded as the run's error ...
     stopped = [w for w in recwarn if issubclass(w.category, SweepWarning)]

@@ -1,0 +1,61 @@
+"""``uavtrack bench``: evaluate trackers on a UAV123-layout folder (OTB one-pass) and write their metrics."""
+
+from __future__ import annotations
+
+import argparse
+import os
+from pathlib import Path
+
+from sim.cli import CLIError
+from sim.commands.arguments import CN_TABLE_HELP, add_image_codec_option, csv_list
+from sim.run_folder import writable_folder
+
+NAME = "bench"
+UAV123_ENV = "UAVTRACK_UAV123"
+
+
+def register(subparsers) -> None:
+    bench = subparsers.add_parser(NAME, help="evaluate trackers on a UAV123-layout folder (OTB one-pass)")
+    bench.add_argument("--data", help=f"UAV123-layout folder (default ${UAV123_ENV})")
+    bench.add_argument("--sequences", type=csv_list, default=None, help="comma-separated sequence names (default all)")
+    bench.add_argument("--trackers", type=csv_list, default=["cpcf", "srdcf"],
+                       help="comma-separated tracker specs: built-in names, plugin names or package.module:attr")
+    bench.add_argument("--out", default="bench_out", help="output folder (default ./bench_out)")
+    bench.add_argument("--cn-table", help=CN_TABLE_HELP)
+    bench.add_argument("--quiet", action="store_true", help="no progress bars")
+    bench.add_argument("--rrd", help="also log frames, boxes, response maps and PSRM to this rerun file")
+    add_image_codec_option(bench)
+
+
+def run(args: argparse.Namespace) -> int:
+    from tracker.benchmark.dataset import load_dataset
+    from tracker.benchmark.runner import run_benchmark
+    from tracker.specs import resolve
+
+    data = args.data or os.environ.get(UAV123_ENV)
+    if not data:
+        raise CLIError(f"no data folder: pass --data DIR or set {UAV123_ENV}")
+    for spec in args.trackers:
+        resolve(spec)  # an unknown name or a plugin that fails to import: one line, before any data is read
+    sequences = load_dataset(data, args.sequences)
+    out = Path(args.out)
+    writable_folder(out, "--out folder")
+    if args.rrd:
+        writable_folder(Path(args.rrd).parent, "folder of --rrd")
+    cn = args.cn_table if args.cn_table else "auto"
+    observer = None
+    if args.rrd:
+        import sim  # noqa: F401
+        from sim.rerun.bench_logger import BenchLogger
+        from sim.rerun.sinks import RerunSinks
+        from sim.rerun.video import VideoOptions
+
+        observer = BenchLogger(RerunSinks(rrd_path=Path(args.rrd)), args.trackers, VideoOptions(codec=args.image_codec))
+    metrics = run_benchmark(sequences, args.trackers, out, cn_table=cn, show_progress=not args.quiet,
+                            title=Path(data).resolve().name, observer=observer)
+    print(f"\nmean over {len(sequences)} sequences (written to {out}):")
+    for name, m in metrics.items():
+        mean = m["mean"]
+        print(f"  {name:>14s}  precision {mean['precision']:.3f}  auc {mean['auc']:.3f}  fps {mean['fps']:.1f}  "
+              f"features {'+'.join(m['features'])}")
+    return 0

@@ -1,9 +1,12 @@
 """The onboard autonomy in one object: measurements in, motor and gimbal commands out.
 
 ``FlightStack.observe`` takes each tracker result when it becomes available
-(frame time + latency): it judges it (confidence, innovation gate against the
-target filter, physical plausibility), runs the track-loss policy, and fuses
-the accepted ones. ``FlightStack.step`` runs every control step: it
+(frame time + latency): the :class:`~controllers.measurement_judge.MeasurementJudge`
+judges it (physical plausibility, confidence, innovation gate against the
+target filter, the target's dynamics; while lost, recovery evidence) and
+fuses the accepted ones, the track-loss policy's timers turn the verdicts
+into losses and recoveries, and the stack switches its mode on them (the
+state machine: acquire, chase, search). ``FlightStack.step`` runs every control step: it
 extrapolates the target estimate to now, picks the behaviour (acquire, chase,
 search), passes the set-point through the safety envelope, and runs the
 position/attitude cascade, the mixer and the gimbal. Pure numpy: nothing here
@@ -13,29 +16,17 @@ knows about MuJoCo.
 from __future__ import annotations
 
 import math
-from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from .chase import ChaseController, ChaseParams, ConstantVelocityKF, ground_intersection, range_from_size
-from .gimbal import GimbalController, GimbalGains, pixel_to_ray
+from .chase import ChaseController, ChaseParams, ConstantVelocityKF
+from .gimbal import GimbalController, GimbalGains
+from .measurement_judge import EstimatorParams, Measurement, MeasurementJudge, unit_confidence
 from .safety import Airspace, SafetyEnvelope, SafetyParams
 from .target_prior import TargetPrior
 from .track_loss import LossParams, TrackEvent, TrackLossPolicy
 from .vehicle import AttitudeController, Mixer, PositionController, VehicleGains
-
-
-@dataclass(frozen=True, kw_only=True)
-class EstimatorParams:
-    """The target filter (constant velocity, white acceleration)."""
-
-    accel_noise: float = 4.0  # acceleration process noise spectral density, (m/s^2)^2 s; range (0, 1000]
-    meas_std_m: float = 0.4  # position measurement noise at zero range, m; range (0, 100]
-    meas_std_per_m: float = 0.02  # growth of the measurement noise with range, m per m; range [0, 1]
-    # while unseen the target is assumed to move steadily (besides the turns of the prior): recovery candidates
-    # are filtered, and checked against the prediction since the loss, with this acceleration noise density
-    steady_accel_noise: float = 0.5  # (m/s^2)^2 s (the candidate's velocity settles in about 1 s); range (0, 1000]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -101,39 +92,6 @@ class Platform:
 
 
 @dataclass(frozen=True)
-class Measurement:
-    """One tracker result as the stack receives it.
-
-    Attributes
-    ----------
-    frame_time : float
-        Exposure time of the frame, s.
-    available_time : float
-        When the result became usable (frame time + latency), s.
-    box : ndarray, shape (4,)
-        x, y, w, h, 1-based px; NaN when the tracker gave no box.
-    score : float
-        The tracker's raw score (NaN if none), kept for the record only.
-    confidence : float
-        The tracker's own confidence in the box, 0 (no evidence of the target)
-        to 1 (sure); what the stack judges. Values outside [0, 1] are
-        clipped and NaN is 0.
-    cam_pos : ndarray, shape (3,)
-        Camera position at exposure, m (world).
-    cam_rot : ndarray, shape (3, 3)
-        Camera-to-world rotation at exposure (columns x right, y up, z backward).
-    """
-
-    frame_time: float
-    available_time: float
-    box: np.ndarray
-    score: float
-    confidence: float
-    cam_pos: np.ndarray
-    cam_rot: np.ndarray
-
-
-@dataclass(frozen=True)
 class VehicleState:
     """What the vehicle's own sensors say at one control step (world frame, SI)."""
 
@@ -174,14 +132,6 @@ class Command:
 
 
 _NAN3 = np.full(3, math.nan)
-_HORIZONTAL = [0, 1, 3, 4]  # x, y, vx, vy in the filters' state
-_EXTENT_BLEND = 0.1  # weight of each accepted measurement in the remembered target size
-
-
-def _unit_interval(value: float) -> float:
-    """A confidence clipped to [0, 1], NaN as 0."""
-    v = float(value)
-    return 0.0 if math.isnan(v) else min(max(v, 0.0), 1.0)
 
 
 class FlightStack:
@@ -217,289 +167,77 @@ class FlightStack:
         self.envelope = SafetyEnvelope(params.safety, airspace)
         self.policy = TrackLossPolicy(params.loss, recover_after_s=params.loss.recover_after_s
                                       if self.confidence_is_evidence else params.loss.recover_after_found_only_s)
-        est = params.estimator
-        self.kf = ConstantVelocityKF(accel_noise=est.accel_noise, meas_noise_m=est.meas_std_m)
-        self._candidate = ConstantVelocityKF(accel_noise=est.steady_accel_noise, meas_noise_m=est.meas_std_m,
-                                             init_vel_std=params.prior.of(target_kind).max_speed_mps)
+        self.judge = MeasurementJudge(params.estimator, params.loss, platform, self.envelope, self.target,
+                                      confidence_is_evidence=self.confidence_is_evidence)
         self.events: list[TrackEvent] = []
         self.reset_state()
 
     def reset_state(self) -> None:
         self.mode = "acquire"
-        self._kf_time: float | None = None  # frame time the target filter's state refers to, s
-        self._cand_time: float | None = None
         self._hold: np.ndarray | None = None  # hold position (acquire, search), m
         self._hold_yaw = 0.0
-        self._anchor: tuple[float, np.ndarray] | None = None  # (frame time, estimate) at the loss
-        self._extent_m = math.nan  # the target's apparent size (box extent at its range) while tracked, m
-        self._seen_moving = False  # the target estimate has moved clearly (found/lost trackers' stop check)
         self._scan_bearing = (0.0, 0.0)  # pan, tilt joint angles towards the last estimate at the loss, rad
         self._search_t0 = 0.0
         self._last_state: VehicleState | None = None
-        # (frame time, filter velocity, its standard deviation) at each accepted measurement
-        self._vel_history: deque[tuple[float, np.ndarray, float]] = deque()
         self._sp_pos, self._sp_vel, self._sp_yaw = _NAN3, _NAN3, math.nan
         self._gimbal_rates = np.zeros(2)
         self.confidence = math.nan
-        self.nis = math.nan  # normalised innovation squared of the latest measurement (chi-square, 3 dof)
         self.verdict = "none"
+        self.judge.reset()
+
+    @property
+    def kf(self) -> ConstantVelocityKF:
+        """The target filter (:class:`~controllers.chase.ConstantVelocityKF`, the judge's)."""
+        return self.judge.kf
 
     # ------------------------------------------------------------ measurements
     def hypothesis(self, m: Measurement) -> tuple[np.ndarray | None, float, str]:
         """Target position (3,) that a measurement implies, its noise std (m), and "ok" or why it is implausible."""
-        box = np.asarray(m.box, float)
-        if not np.all(np.isfinite(box)) or box[2] <= 0 or box[3] <= 0:
-            return None, math.nan, "implausible: no box"
-        pf = self.platform
-        u, v = box[0] - 1 + box[2] / 2, box[1] - 1 + box[3] / 2  # 1-based box -> continuous centre
-        if not (0.0 <= u <= pf.width and 0.0 <= v <= pf.height):  # a tracker that lost the target keeps moving it
-            return None, math.nan, "implausible: outside the image"
-        ray = m.cam_rot @ pixel_to_ray(u, v, pf.fx, pf.fy, pf.cx, pf.cy)
-        tc = self.target
-        if tc.airborne:
-            position = m.cam_pos + range_from_size(box[2], box[3], pf.fx, tc.size_m) * ray
-        else:
-            position = ground_intersection(m.cam_pos, ray, tc.centre_height_m)
-            if position is None:
-                return None, math.nan, "implausible: ray above the horizon"
-        rng = float(np.linalg.norm(position - m.cam_pos))
-        lp = self.params.loss
-        if rng > lp.max_range_m:
-            return None, math.nan, "implausible: too far"
-        if not self.envelope.inside_world(position):
-            return None, math.nan, "implausible: outside the world"
-        if not tc.airborne:
-            extent = max(box[2], box[3])
-            lo, hi = pf.fx * tc.min_size_m / rng, pf.fx * tc.size_m / rng
-            if not lo * lp.size_ratio_min <= extent <= hi * lp.size_ratio_max:
-                return None, math.nan, "implausible: box size"
-        est = self.params.estimator
-        return position, est.meas_std_m + est.meas_std_per_m * rng, "ok"
+        return self.judge.hypothesis(m)
 
     def observe(self, m: Measurement) -> TrackEvent | None:
-        """Judge and use one measurement at its availability time; returns a lost/recovered event or None."""
-        lp = self.params.loss
-        conf = _unit_interval(m.confidence)
-        position, std, reason = self.hypothesis(m)
+        """Judge and use one measurement at its availability time; returns a lost/recovered event or None.
+
+        Acquire: the first plausible, confident measurement starts the target
+        filter and the chase. Chase: the judge's verdict feeds the loss
+        policy, and a loss starts the search. Search: the verdict on the
+        recovery evidence feeds the policy, and a recovery resumes the chase
+        from the candidate's track.
+        """
+        conf = unit_confidence(m.confidence)
         self.confidence = conf
         if self.policy.lost:
-            return self._observe_lost(m, conf, position, std, reason)
-        if not self.kf.initialised:
-            if position is not None and conf >= lp.min_confidence:
-                self.kf.update(position, std)
-                self._kf_time = m.frame_time
-                self._remember_extent(m, position)
+            return self._observe_lost(m, conf)
+        if not self.judge.initialised:
+            self.verdict = self.judge.first_fix(m, conf).verdict
+            if self.verdict == "ok":
                 self.mode = "chase"
-            self.verdict = reason if position is None else ("ok" if conf >= lp.min_confidence else "weak")
             return None
-        self.kf.predict(m.frame_time - self._kf_time)
-        self._kf_time = m.frame_time
-        self.nis = self.kf.mahalanobis2(position, std) if position is not None else math.nan
-        if position is not None and self.nis > lp.gate_chi2:
-            reason = "gate"
-        elif position is not None and conf < lp.min_confidence:
-            reason = "weak"
-        if reason == "ok":
-            reason = self._fuse_if_physical(position, std, m.frame_time)
-        if reason == "ok" and not self.confidence_is_evidence:
-            reason = self._stopped_check()
-        good = reason == "ok"
-        if good:
-            self._remember_extent(m, position)
+        reason = self.judge.tracked(m, conf).verdict
         self.verdict = reason
-        event = self.policy.update(time=m.available_time, frame_time=m.frame_time, good=good, score=m.score,
+        event = self.policy.update(time=m.available_time, frame_time=m.frame_time, good=reason == "ok", score=m.score,
                                    confidence=conf, reason=reason)
         if event is not None:
-            self._seen_moving = False
             self._enter_search(event)
         return self._emit(event)
 
-    def _extent_of(self, m: Measurement, position: np.ndarray) -> float:
-        """The box's largest side at the range of ``position``, m (NaN for airborne targets, ranged by size)."""
-        if self.target.airborne:
-            return math.nan
-        return float(max(m.box[2], m.box[3]) * np.linalg.norm(position - m.cam_pos) / self.platform.fx)
-
-    def _remember_extent(self, m: Measurement, position: np.ndarray) -> None:
-        extent = self._extent_of(m, position)
-        if math.isfinite(extent):
-            old = self._extent_m
-            self._extent_m = extent if not math.isfinite(old) else old + _EXTENT_BLEND * (extent - old)
-
-    def _observe_lost(self, m: Measurement, conf: float, position, std: float, reason: str) -> TrackEvent | None:
-        if position is not None:
-            reason = self._recovery_evidence(m, conf, position, std)
-        else:
-            self._candidate.reset()
-        self.verdict = reason
+    def _observe_lost(self, m: Measurement, conf: float) -> TrackEvent | None:
+        judged = self.judge.while_lost(m, conf)
+        if judged.new_candidate:
+            self.policy.restart_run()
+        reason = self.verdict = judged.verdict
         event = self.policy.update(time=m.available_time, frame_time=m.frame_time, good=reason == "ok",
                                    score=m.score, confidence=conf, reason=reason)
         if event is not None:  # recovered: the candidate track becomes the target estimate
-            self.kf.x, self.kf.P = self._candidate.x.copy(), self._candidate.P.copy()
-            self._kf_time = self._cand_time
-            self._vel_history.clear()
-            self._candidate.reset()
+            self.judge.recovered()
             self.chase.reset()
             self.mode = "chase"
         return self._emit(event)
 
-    def _recovery_evidence(self, m: Measurement, conf: float, position: np.ndarray, std: float) -> str:
-        """Whether a measurement while lost is evidence of the target: "ok", or why not.
-
-        In order: confident enough (``recover_confidence``); within reach of
-        the estimate at the loss at the target's top speed ("gate"); a box
-        whose size at its range agrees with the target's size while it was
-        tracked and is at least ``recover_min_size_fraction`` of the prior's
-        size ("size"); then it joins the candidate track (a new one when it
-        is not consistent with it), and that track's position and velocity
-        must agree with the target's motion predicted since the loss
-        ("motion"). For a tracker whose confidence is no evidence, the
-        candidate must also be seen to move ("static": its box stuck on the
-        background is the usual way such a tracker is wrong). The policy
-        recovers after a run of "ok" lasting ``recover_after_s``
-        (``recover_after_found_only_s`` for such trackers).
-        """
-        lp = self.params.loss
-        anchor_t, anchor_pos = self._anchor
-        cand = self._candidate
-        if conf < lp.recover_confidence:
-            cand.reset()
-            return "weak"
-        reach = lp.recover_gate_m + self.target.max_speed_mps * max(m.frame_time - anchor_t, 0.0)
-        if np.linalg.norm((position - anchor_pos)[:2]) > reach:
-            cand.reset()
-            return "gate"
-        extent = self._extent_of(m, position)
-        if math.isfinite(extent):
-            # the target's size: what it had while tracked, and most of the prior's (a scale that collapsed onto a
-            # part of the target shrinks the remembered size with it)
-            remembered = not math.isfinite(self._extent_m) or (
-                1.0 / lp.recover_size_ratio <= extent / self._extent_m <= lp.recover_size_ratio)
-            if not (remembered and extent >= lp.recover_min_size_fraction * self.target.size_m):
-                cand.reset()
-                return "size"
-        consistent = False
-        if cand.initialised and m.frame_time - self._cand_time <= lp.candidate_gap_s:
-            cand.predict(m.frame_time - self._cand_time)
-            consistent = cand.mahalanobis2(position, std) <= lp.gate_chi2
-        if not consistent:  # a new candidate track starts here
-            cand.reset()
-            self.policy.restart_run()
-        self._fuse(cand, position, std)
-        self._cand_time = m.frame_time
-        if self._prediction_distance2(m.frame_time) > lp.recover_gate_chi2:
-            return "motion"
-        if not self.confidence_is_evidence and self._candidate_speed2() < lp.recover_moving_chi2:
-            return "static"
-        return "ok"
-
-    def _prediction_distance2(self, t: float) -> float:
-        """Squared Mahalanobis distance of the candidate's horizontal position and velocity from the prediction.
-
-        The prediction is the target filter run forward from its last fix to
-        ``t`` (4 dof: x, y, vx, vy) with steady motion
-        (``estimator.steady_accel_noise``). Its covariance also holds the turn
-        the prior allows at the predicted speed over that time, as a 3-sigma
-        bound on the velocity (and half of it times the time on the position):
-        steady motion alone would refuse a car found again after a corner.
-        """
-        span = max(t - self._kf_time, 0.0)
-        xp, Pp = self.kf.predicted(span, accel_noise=self.params.estimator.steady_accel_noise)
-        cand = self._candidate
-        idx = _HORIZONTAL
-        y = (cand.x - xp)[idx]
-        S = (cand.P + Pp)[np.ix_(idx, idx)]
-        sigma_turn = self.target.turn_velocity_change(float(np.hypot(xp[3], xp[4])), span) / 3.0
-        S[0:2, 0:2] += (sigma_turn * span / 2) ** 2 * np.eye(2)
-        S[2:4, 2:4] += sigma_turn**2 * np.eye(2)
-        return float(y @ np.linalg.solve(S, y))
-
-    def _stopped_check(self) -> str:
-        """For trackers whose confidence is no evidence: "static" once a target seen moving comes to a stop.
-
-        Such a tracker's box stuck on the background, at the image centre
-        while the gimbal aims at the estimate it makes, is indistinguishable
-        from a target that braked to a halt (``occlusion`` with ``mil``: the
-        estimate slowed from 5 m/s to rest over 1-3 s while the car drove
-        on). So a stop counts as bad evidence; the loss follows after
-        ``lost_after_s``, and a recovery needs the candidate to move again.
-        """
-        lp = self.params.loss
-        v = self.kf.x[3:5]
-        speed2 = float(v @ np.linalg.solve(self.kf.P[3:5, 3:5], v))
-        if speed2 >= lp.moving_chi2:
-            self._seen_moving = True
-        elif self._seen_moving and speed2 <= lp.stopped_chi2:
-            return "static"
-        return "ok"
-
-    def _candidate_speed2(self) -> float:
-        """Squared Mahalanobis distance of the candidate's horizontal velocity from standing still (2 dof)."""
-        cand = self._candidate
-        v = cand.x[3:5]
-        return float(v @ np.linalg.solve(cand.P[3:5, 3:5], v))
-
-    def _fuse_if_physical(self, position: np.ndarray, std: float, frame_time: float) -> str:
-        """Fuse into the target filter unless the result implies a velocity change the target cannot make.
-
-        The velocity after the update is compared with the filter's velocity
-        at each accepted measurement between a quarter of ``accel_window_s``
-        and ``accel_window_s`` earlier. Split along and across that earlier
-        velocity, the change may be at most what the prior allows over the
-        span from the speed the filter had then
-        (:meth:`TargetClass.velocity_change_limits`: braking or speeding up
-        along, a turn within the prior's turn radius and sideways acceleration
-        across; below its own noise the earlier velocity has no direction, and
-        the whole change must stay within the along-path limit), and the speed
-        may change by ``max_accel_mps2`` times the span at most (a turn does
-        not stop a car), each plus the
-        filter's velocity noise (``accel_slack_mps``) and the reference's
-        velocity standard deviation (a filter still converging after
-        acquisition is not an accelerating target). Beyond it, the update is
-        undone and the measurement rejected.
-        """
-        lp = self.params.loss
-        x, P = self.kf.x.copy(), self.kf.P.copy()
-        self._fuse(self.kf, position, std)
-        hist = self._vel_history
-        while hist and frame_time - hist[0][0] > lp.accel_window_s:
-            hist.popleft()
-        v = self.kf.x[3:6]
-        for t_ref, v_ref, sigma_ref in hist:  # every span from a quarter of the window up to the window
-            age = frame_time - t_ref
-            if age < 0.25 * lp.accel_window_s:
-                break
-            speed = float(np.linalg.norm(v_ref))
-            along_max, across_max = self.target.velocity_change_limits(speed, age)
-            tol = lp.accel_slack_mps + sigma_ref
-            dv = v - v_ref
-            # the speed itself changes by at most the along-path limit, whatever the turn
-            physical = abs(float(np.linalg.norm(v)) - speed) <= self.target.max_accel_mps2 * age + tol
-            if physical and speed > sigma_ref:
-                along = float(dv @ v_ref) / speed
-                across = float(np.linalg.norm(dv - along * v_ref / speed))
-                physical = abs(along) <= along_max + tol and across <= across_max + tol
-            elif physical:
-                physical = float(np.linalg.norm(dv)) <= along_max + tol
-            if not physical:
-                self.kf.x, self.kf.P = x, P
-                return "implausible: acceleration"
-        hist.append((frame_time, self.kf.x[3:6].copy(), math.sqrt(float(np.trace(self.kf.P[3:6, 3:6])) / 3)))
-        return "ok"
-
-    def _fuse(self, kf: ConstantVelocityKF, position: np.ndarray, std: float) -> None:
-        kf.update(position, std)
-        # the estimate stays on the town's ground and within what the target can do
-        kf.x[0:3] = self.envelope.clamp_target(kf.x[0:3])
-        speed = float(np.linalg.norm(kf.x[3:6]))
-        if speed > self.target.max_speed_mps:
-            kf.x[3:6] *= self.target.max_speed_mps / speed
-
     def _enter_search(self, event: TrackEvent) -> None:
         self.mode = "search"
-        self._anchor = (event.frame_time, self.kf.position)
+        self.judge.lost(event.frame_time)
         st = self._last_state
-        self._candidate.reset()
         if st is None:
             return
         self._hold = st.position.copy()
@@ -522,11 +260,7 @@ class FlightStack:
     # ------------------------------------------------------------ estimate
     def estimate_at(self, t: float) -> tuple[np.ndarray, np.ndarray]:
         """Target position and velocity (3,) extrapolated to time ``t``, NaN before the first fix."""
-        if not self.kf.initialised:
-            return _NAN3.copy(), _NAN3.copy()
-        dt = t - self._kf_time
-        pos = self.kf.x[0:3] + dt * self.kf.x[3:6]
-        return self.envelope.clamp_target(pos), self.kf.x[3:6].copy()
+        return self.judge.estimate_at(t)
 
     def telemetry(self, t: float) -> Telemetry:
         """The stack's state at time ``t`` (estimate extrapolated to ``t``)."""

@@ -43,6 +43,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from tracker.benchmark.metrics import overlaps  # noqa: E402
 
 STRESS_SCENES = {  # scene -> overrides
     "vibration": {"disturbances.imbalance_gmm": 400.0},
@@ -55,17 +56,6 @@ STRESS_SCENES = {  # scene -> overrides
 TRACKERS = ("cpcf", "srdcf", "nanotrack", "mil")
 OFF_IOU, OFF_HOLD_S, ON_IOU = 0.1, 2.0, 0.3  # box off the target below OFF_IOU for OFF_HOLD_S; on it from ON_IOU
 TARGET_DECLARED_S, FLOOR_M = 1.5, 4.0
-
-
-def iou(a: np.ndarray, b: np.ndarray) -> float:
-    """Intersection over union of two (4,) x, y, w, h boxes; 0 when either is not finite."""
-    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
-        return 0.0
-    x1, y1 = max(a[0], b[0]), max(a[1], b[1])
-    x2, y2 = min(a[0] + a[2], b[0] + b[2]), min(a[1] + a[3], b[1] + b[3])
-    inter = max(x2 - x1, 0.0) * max(y2 - y1, 0.0)
-    union = a[2] * a[3] + b[2] * b[3] - inter
-    return inter / union if union > 0 else 0.0
 
 
 def off_stretches(t: np.ndarray, frame_iou: np.ndarray, hold_s: float = OFF_HOLD_S) -> list[tuple[int, int]]:
@@ -132,7 +122,8 @@ def run_case(scene: str, tracker: str, seed: int, duration: float, out: str | No
 
         def on_frame(self, row, image, result) -> None:
             self.t.append(row.t)
-            self.iou.append(iou(row.track_box, row.truth_box) if row.tracked else math.nan)
+            self.iou.append(float(overlaps(row.track_box[None], row.truth_box[None])[0]) if row.tracked
+                            else math.nan)
             self.lost.append(row.lost)
             self.z.append(float(row.uav_pos[2]))
             self.in_frame.append(row.in_frame)

@@ -1,4 +1,10 @@
-"""Track-loss policy: a run of weak or rejected measurements means lost; a run of strong consistent ones recovers."""
+"""Track-loss policy: a run of weak or rejected measurements means lost; a run of strong consistent ones recovers.
+
+The verdict on each measurement comes from
+:class:`controllers.measurement_judge.MeasurementJudge`; this module holds
+the timers over those verdicts and the scene's ``[flight.loss]`` table that
+both read.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +13,12 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True, kw_only=True)
 class LossParams:
-    """When a track counts as lost and when as recovered (confidence on the common 0-1 scale)."""
+    """When a track counts as lost and when as recovered (confidence on the common 0-1 scale).
+
+    The thresholds judge each measurement (the measurement judge); the spans
+    and counts (``lost_after_s``, ``clear_after_good``, ``recover_after_s``,
+    ``recover_after_found_only_s``) are the policy's timers.
+    """
 
     min_confidence: float = 0.2  # a measurement below this confidence is weak, 0-1 (PSRM 3.6 for the CPCF family)
     lost_after_s: float = 0.5  # weak or rejected measurements for this long (frame time) -> lost, s

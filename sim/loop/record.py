@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from scenes.config import SceneConfig
-from tracker.benchmark.metrics import PRECISION_THRESHOLD_PX, SUCCESS_THRESHOLDS
+from tracker.benchmark.metrics import PRECISION_THRESHOLD_PX, SUCCESS_THRESHOLDS, overlaps
 
 from ..sensors.camera import Intrinsics
 from .frame_row import CSV_COLUMNS, FrameRow, csv_values
@@ -71,16 +71,6 @@ class _RowFile:
 
     def close(self) -> None:
         self._fh.close()
-
-
-def _iou(a: np.ndarray, b: np.ndarray) -> float:
-    """Intersection over union of two x, y, w, h boxes (0 when either is not finite)."""
-    x1, y1 = max(a[0], b[0]), max(a[1], b[1])
-    x2, y2 = min(a[0] + a[2], b[0] + b[2]), min(a[1] + a[3], b[1] + b[3])
-    inter = max(x2 - x1, 0.0) * max(y2 - y1, 0.0)
-    union = a[2] * a[3] + b[2] * b[3] - inter
-    iou = inter / union if union > 0 else math.nan
-    return iou if math.isfinite(iou) else 0.0
 
 
 def _center_error(a: np.ndarray, b: np.ndarray) -> float:
@@ -168,7 +158,7 @@ class RunRecord:
             if math.isfinite(ce):
                 self._ce_sum += ce
                 self._ce_n += 1
-            self._succ += _iou(track, truth) > SUCCESS_THRESHOLDS
+            self._succ += overlaps(track[None], truth[None])[0] > SUCCESS_THRESHOLDS
         if row.in_frame:
             self._in_frame += 1
             K = self.intrinsics

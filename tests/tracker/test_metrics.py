@@ -1,3 +1,5 @@
+import warnings
+
 import numpy as np
 
 from tracker.benchmark.metrics import center_errors, overlaps, score_sequence
@@ -14,6 +16,30 @@ def test_center_error_and_iou_by_hand():
     gt = np.array([[6, 1, 10, 10]], float)
     assert center_errors(box, gt)[0] == 5.0
     assert np.isclose(overlaps(box, gt)[0], 50 / 150)
+
+
+def test_iou_is_zero_for_missing_disjoint_and_degenerate_boxes_and_never_warns():
+    gt = np.array([10.0, 10.0, 20.0, 20.0])
+    boxes = np.array([
+        [20.0, 15.0, 20.0, 20.0],  # overlapping: 10 x 15 of 400 + 400 - 150
+        [40.0, 40.0, 5.0, 5.0],  # disjoint
+        [30.0, 10.0, 5.0, 5.0],  # touching the right edge: an empty intersection
+        [np.nan] * 4,  # no result
+        [np.nan, 10.0, 20.0, 20.0],  # one side unknown
+        [np.inf, 10.0, 20.0, 20.0],
+        [10.0, 10.0, np.inf, 20.0],
+        [10.0, 10.0, -np.inf, 20.0],
+        [10.0, 10.0, 0.0, 0.0],  # no size: the union is the ground truth, the intersection empty
+    ])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        iou = overlaps(boxes, np.tile(gt, (len(boxes), 1)))
+    assert iou[0] == 150 / 650 and np.array_equal(iou[1:], np.zeros(len(boxes) - 1))
+    # a union below zero (two boxes of negative size) is no overlap: +0, as for any other empty one
+    neg = overlaps(np.array([[8.6, 16.0, -1.1, 26.1]]), np.array([[32.1, -3.9, 11.8, -4.7]]))
+    assert neg[0] == 0.0 and not np.signbit(neg[0])
+    # the same numbers whichever pixel convention both boxes share
+    assert overlaps(boxes[:1] - [1, 1, 0, 0], gt[None] - [1, 1, 0, 0])[0] == iou[0]
 
 
 def test_precision_threshold_is_inclusive_20px():

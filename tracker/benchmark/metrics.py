@@ -28,16 +28,31 @@ def center_errors(boxes: np.ndarray, gt: np.ndarray) -> np.ndarray:
 
 
 def overlaps(boxes: np.ndarray, gt: np.ndarray) -> np.ndarray:
-    """Intersection over union, shape (N,); 0 where a box is not finite."""
-    x1 = np.maximum(boxes[:, 0], gt[:, 0])
-    y1 = np.maximum(boxes[:, 1], gt[:, 1])
-    x2 = np.minimum(boxes[:, 0] + boxes[:, 2], gt[:, 0] + gt[:, 2])
-    y2 = np.minimum(boxes[:, 1] + boxes[:, 3], gt[:, 1] + gt[:, 3])
-    inter = np.clip(x2 - x1, 0, None) * np.clip(y2 - y1, 0, None)
-    union = boxes[:, 2] * boxes[:, 3] + gt[:, 2] * gt[:, 3] - inter
+    """Intersection over union of matching rows, shape (N,).
+
+    Parameters
+    ----------
+    boxes, gt : ndarray, shape (N, 4)
+        x, y, w, h per row, px, both in the same pixel convention (the IoU
+        does not depend on which: 1-based or 0-based, continuous or not).
+
+    Returns
+    -------
+    ndarray, shape (N,)
+        The IoU, 0 to 1 (within rounding); 0 (never -0) where a box is not
+        finite or the union is empty (boxes of no or negative size).
+    """
+    # a box with an infinite side makes inf - inf below: its IoU is 0, without a warning
     with np.errstate(invalid="ignore", divide="ignore"):
+        x1 = np.maximum(boxes[:, 0], gt[:, 0])
+        y1 = np.maximum(boxes[:, 1], gt[:, 1])
+        x2 = np.minimum(boxes[:, 0] + boxes[:, 2], gt[:, 0] + gt[:, 2])
+        y2 = np.minimum(boxes[:, 1] + boxes[:, 3], gt[:, 1] + gt[:, 3])
+        inter = np.clip(x2 - x1, 0, None) * np.clip(y2 - y1, 0, None)
+        union = boxes[:, 2] * boxes[:, 3] + gt[:, 2] * gt[:, 3] - inter
         iou = inter / union
-    return np.where(np.isfinite(iou), iou, 0.0)
+    # a negative union (negative sizes) has no intersection: 0, not the -0 of 0 / union
+    return np.where(np.isfinite(iou) & (union > 0), iou, 0.0)
 
 
 @dataclass(frozen=True)

@@ -23,7 +23,6 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from scipy import stats as sps  # noqa: E402
 
 from scenes.loader import SceneError  # noqa: E402
 
@@ -58,16 +57,6 @@ def _value(rec: dict, section: str, key: str, duration: float | None = None) -> 
 def metric_of(rec: dict, metric: str) -> float:
     """Metric ``metric`` (a key of :data:`PAIRED`) of one run record; NaN when it has none."""
     return _value(rec, _SECTION[metric], metric)
-
-
-def mean_ci(values) -> tuple[float, float]:
-    """Mean and the half-width of its 95% t-interval (0 for a single value)."""
-    v = np.asarray([x for x in values if np.isfinite(x)], float)
-    if v.size == 0:
-        return math.nan, math.nan
-    if v.size == 1:
-        return float(v[0]), 0.0
-    return float(v.mean()), float(sps.t.ppf(0.975, v.size - 1) * v.std(ddof=1) / math.sqrt(v.size))
 
 
 def _fmt_value(v) -> str:
@@ -416,10 +405,10 @@ def _ranking_lines(sweep: Sweep, ok: list[dict], duration: float, rows: list[sta
     table = []
     for tracker in sweep.trackers:
         rs = [r for r in ok if r["tracker"] == tracker]
-        auc = mean_ci(_value(r, "tracking", "auc", duration) for r in rs)
-        inf = mean_ci(_value(r, "closed_loop", "in_frame_ratio", duration) for r in rs)
-        ttl = mean_ci(_value(r, "closed_loop", "time_to_first_loss_s", duration) for r in rs)
-        losses = mean_ci(_value(r, "closed_loop", "track_losses", duration) for r in rs)
+        auc = stats.mean_ci(_value(r, "tracking", "auc", duration) for r in rs)
+        inf = stats.mean_ci(_value(r, "closed_loop", "in_frame_ratio", duration) for r in rs)
+        ttl = stats.mean_ci(_value(r, "closed_loop", "time_to_first_loss_s", duration) for r in rs)
+        losses = stats.mean_ci(_value(r, "closed_loop", "track_losses", duration) for r in rs)
         table.append((auc[0] if np.isfinite(auc[0]) else -1, tracker, auc, inf, ttl, losses, len(rs)))
     for rank, (_, tracker, auc, inf, ttl, losses, n) in enumerate(sorted(table, key=lambda t: (-t[0], t[1])), 1):
         gaps = "baseline" if tracker == sweep.baseline else _gap_text(rows, tracker, sweep.baseline)
@@ -479,8 +468,8 @@ def _robustness_figure(sweep: Sweep, ok: list[dict], param: str, duration: float
     xs, labels = _x_positions(values)
     for ax, (section, key, label) in zip(np.atleast_1d(axes), CURVES):
         for tracker in sweep.trackers:
-            pts = [(x, mean_ci(_value(r, section, key, duration) for r in _records_at(ok, param, v)
-                               if r["tracker"] == tracker)) for x, v in zip(xs, values)]
+            pts = [(x, stats.mean_ci(_value(r, section, key, duration) for r in _records_at(ok, param, v)
+                                     if r["tracker"] == tracker)) for x, v in zip(xs, values)]
             pts = [(x, m) for x, m in pts if np.isfinite(m[0])]
             if pts:
                 ax.errorbar([p[0] for p in pts], [p[1][0] for p in pts], yerr=[p[1][1] for p in pts], marker="o",
@@ -519,8 +508,8 @@ def breakdown_table(sweep: Sweep, ok: list[dict], param: str, duration: float,
         cells = []
         for v in values:
             rs = [r for r in _records_at(ok, param, v) if r["tracker"] == tracker]
-            auc = mean_ci(_value(r, "tracking", "auc", duration) for r in rs)[0]
-            inf = mean_ci(_value(r, "closed_loop", "in_frame_ratio", duration) for r in rs)[0]
+            auc = stats.mean_ci(_value(r, "tracking", "auc", duration) for r in rs)[0]
+            inf = stats.mean_ci(_value(r, "closed_loop", "in_frame_ratio", duration) for r in rs)[0]
             cell = f"AUC {auc:.2f} / in-frame {inf:.2f}"
             diffs = []
             for metric in ("auc", "in_frame_ratio"):

@@ -160,6 +160,19 @@ def both_unoccluded(a: dict, b: dict) -> bool:
     return occluded(a) is False and occluded(b) is False
 
 
+# ---------------------------------------------------------------- means
+
+
+def mean_ci(values) -> tuple[float, float]:
+    """Mean of the finite ``values`` and the half-width of its 95% t-interval (0 for a single value; NaN for none)."""
+    v = np.asarray([x for x in values if np.isfinite(x)], float)
+    if v.size == 0:
+        return math.nan, math.nan
+    if v.size == 1:
+        return float(v[0]), 0.0
+    return float(v.mean()), float(t_dist.ppf(0.975, v.size - 1) * v.std(ddof=1) / math.sqrt(v.size))
+
+
 # ---------------------------------------------------------------- paired differences
 
 

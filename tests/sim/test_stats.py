@@ -14,6 +14,12 @@ from sim.seeds import stream
 # ---------------------------------------------------------------- sign-flip permutation test
 
 
+def test_mean_ci():
+    m, h = stats.mean_ci([1.0, 2.0, 3.0])
+    assert m == 2.0 and abs(h - 2.4841) < 1e-3
+    assert stats.mean_ci([5.0]) == (5.0, 0.0)
+
+
 def test_sign_flip_exact_hand_example():
     # +-1 +-2 +-3: sums 6, 4, 2, 0, 0, -2, -4, -6; |sum| >= 6 in 2 of 8 patterns.
     assert stats.sign_flip_p([1.0, 2.0, 3.0]) == 0.25

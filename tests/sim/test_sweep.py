@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from scenes.loader import SceneError
-from sim.experiments.report import mean_ci, write_report
+from sim.experiments.report import write_report
 from sim.experiments.sweep import Sweep, load_sweep, run_sweep, write_sweep_summary
 
 REPO = Path(__file__).resolve().parents[2]
@@ -104,12 +104,6 @@ def test_local_pool_and_ray_give_identical_metrics(tmp_path):
     strip = lambda rs: sorted((json.dumps(r["summary"], sort_keys=True), r["run_id"]) for r in rs)  # noqa: E731
     assert all(r["ok"] for r in pool + ray_records)
     assert strip(pool) == strip(ray_records)
-
-
-def test_mean_ci():
-    m, h = mean_ci([1.0, 2.0, 3.0])
-    assert m == 2.0 and abs(h - 2.4841) < 1e-3
-    assert mean_ci([5.0]) == (5.0, 0.0)
 
 
 @pytest.mark.rendering

@@ -40,7 +40,8 @@ import sim  # noqa: E402,F401
 from scenes.loader import load_scene  # noqa: E402
 from sim.loop.runner import ClosedLoop, RunOptions  # noqa: E402
 from sim.rerun.loop_logger import RerunLogger, RerunLogOptions, RerunSinks, VideoOptions  # noqa: E402
-from sim.rerun.video import IMAGE_CODECS, read_logged_frames  # noqa: E402
+from sim.rerun.video import IMAGE_CODECS  # noqa: E402
+from sim.rerun.video_reader import read_logged_frames  # noqa: E402
 
 MB = 1e6
 

@@ -4,6 +4,7 @@
 - :mod:`sim.rerun.blueprint`: the default viewer layouts;
 - :mod:`sim.rerun.static_scene`: the MuJoCo world's static geometry as rerun meshes and primitives;
 - :mod:`sim.rerun.video`: the camera frames as AV1/H.264 video or JPEG, encoded off the loop's thread;
+- :mod:`sim.rerun.video_reader`: the logged frames decoded back to BGR (tests, benchmarks);
 - :mod:`sim.rerun.sinks`: where a recording goes, started with rerun's allocator set;
 - :mod:`sim.rerun.rrd_file`: the .rrd written so that a full disk is an error, not a hang;
 - :mod:`sim.rerun.loop_logger`: the closed loop's observer (:class:`~sim.rerun.loop_logger.RerunLogger`);

@@ -99,7 +99,7 @@ def test_a_disk_filling_up_mid_run_ends_the_log_whole(tmp_path, monkeypatch):
 
     import sim.rerun.rrd_file as rrd_file
     from sim.rerun.loop_logger import RerunLogger, RerunLogOptions, RerunSinks, VideoOptions
-    from sim.rerun.video import read_logged_frames
+    from sim.rerun.video_reader import read_logged_frames
     from tracker.result import TrackResult
 
     free = {"bytes": 10**9}

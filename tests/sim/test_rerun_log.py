@@ -168,7 +168,7 @@ def test_sigterm_leaves_readable_rrd_up_to_the_kill(tmp_path, cn_table_path):
 
 def test_sigkill_loses_at_most_a_block_or_two(tmp_path, cn_table_path):
     """The log is written out as the run goes (at block boundaries), not only by the batcher's 30 s backstop or at exit."""
-    from sim.rerun.video import read_logged_frames
+    from sim.rerun.video_reader import read_logged_frames
 
     child = Child("run", "chase_car", "--duration", "60", "--out", str(tmp_path), "--cn-table", str(cn_table_path))
     seen = child.wait_for_frames(150)
@@ -191,7 +191,7 @@ def test_bench_rrd(tmp_path, uav123_root, cn_table_path):
     n = 157
     assert n_bp >= 1 and frames["/camera/image"] == list(range(n))
     # AV1 by default: each frame decodes back close to the sequence's own image
-    from sim.rerun.video import read_logged_frames
+    from sim.rerun.video_reader import read_logged_frames
     from tracker.benchmark.dataset import load_dataset
 
     (seq,) = load_dataset(uav123_root, ["wakeboard10"])

@@ -14,7 +14,8 @@ import pytest
 from benchmarks.logging_cost import psnr
 from sim.rerun import paths
 from sim.rerun.loop_logger import RerunLogger, RerunLogOptions, RerunSinks
-from sim.rerun.video import VideoOptions, read_logged_frames
+from sim.rerun.video import VideoOptions
+from sim.rerun.video_reader import read_logged_frames
 
 from .fake_loop import fake_loop, fake_row, small_scene_cfg
 
@@ -186,7 +187,8 @@ def test_importing_the_adapter_loads_neither_rerun_nor_pyav_and_sets_no_environm
     # the third-party modules first: OpenCV's import sets LD_LIBRARY_PATH, sim's sets MUJOCO_GL
     code = ("import os, sys, cv2, numpy, mujoco, sim; before = dict(os.environ)\n"
             "import sim.rerun, sim.rerun.paths, sim.rerun.blueprint, sim.rerun.static_scene, sim.rerun.video, "
-            "sim.rerun.sinks, sim.rerun.rrd_file, sim.rerun.loop_logger, sim.rerun.bench_logger, sim.cli\n"
+            "sim.rerun.video_reader, sim.rerun.sinks, sim.rerun.rrd_file, sim.rerun.loop_logger, sim.rerun.bench_logger, "
+            "sim.cli\n"
             "sim.cli.build_parser()\n"
             "changed = {k for k in set(before) | set(os.environ) if before.get(k) != os.environ.get(k)}\n"
             "loaded = [m for m in ('rerun', 'rerun_bindings', 'av') if m in sys.modules]\n"

@@ -8,7 +8,10 @@ from typing import Literal
 import mujoco
 import numpy as np
 
+from scenes.loader import SceneError
+
 from .camera import CameraRenderer, Intrinsics, project
+from ..world.meshes import convex_hull_2d
 from ..world.spec import VEHICLE_GROUP
 from ..world.trajectory import TargetState
 
@@ -23,6 +26,7 @@ _MAX_HIDDEN = 4  # rounds of seeing through primitive geoms that enclose the cam
 _MAX_PASSES = 16  # faces one ray may pass that the renderer does not draw (culled back faces, inside the near plane)
 _PASS_STEP_M = 1e-4  # a re-cast ray starts this far past the face it passed, m
 _MAX_TAN = 4.0  # the grid's half-extent is capped at tan(76 deg) (a target reaching behind the camera)
+NEAR_M = 0.05  # the box is of the target's part beyond this depth, m; in frame means its centre is beyond it too
 
 
 def _unit_sphere(n_lon: int = _RING, n_lat: int = 9) -> np.ndarray:
@@ -84,6 +88,31 @@ def points_inside_geom(gtype: int, size: np.ndarray, local: np.ndarray, tol: flo
     return np.zeros(len(p), bool)
 
 
+def clip_to_rect(polygon: np.ndarray, size: np.ndarray) -> np.ndarray:
+    """A convex polygon (K, 2) clipped to the rectangle [0, w] x [0, h] (``size`` = (w, h)), (M, 2).
+
+    One pass per border (Sutherland-Hodgman); fewer than 3 points in, the
+    points inside are returned (a degenerate outline: a segment or a point).
+    """
+    poly = np.asarray(polygon, float)
+    if len(poly) < 3:
+        keep = np.all((poly >= 0) & (poly <= size), axis=1)
+        return poly[keep]
+    for axis, bound, sign in ((0, 0.0, 1.0), (0, size[0], -1.0), (1, 0.0, 1.0), (1, size[1], -1.0)):
+        if not len(poly):
+            break
+        d = sign * (poly[:, axis] - bound)  # >= 0: on the image's side of this border
+        nxt, dn = np.roll(poly, -1, axis=0), np.roll(d, -1)
+        out = []
+        for a, b, da, db in zip(poly, nxt, d, dn):
+            if da >= 0:
+                out.append(a)
+            if (da >= 0) != (db >= 0):  # the edge crosses the border
+                out.append(a + (da / (da - db)) * (b - a))
+        poly = np.array(out).reshape(-1, 2)
+    return poly
+
+
 def view_basis(forward: np.ndarray, up_hint: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Right, up and forward unit vectors of a view looking along ``forward`` (world frame).
 
@@ -131,6 +160,43 @@ class FrameTruth:
     velocity: np.ndarray
     yaw: float
     distance: float
+
+
+class TargetNotInView(SceneError):
+    """The scene's first frame holds no target to start a tracker on."""
+
+
+def initial_box(truth: FrameTruth, source: str) -> tuple[float, float, float, float]:
+    """The box a tracker starts on: frame 0's truth box, refused when it is not a box of the target seen.
+
+    Parameters
+    ----------
+    truth : FrameTruth
+        Frame 0's truth.
+    source : str
+        The scene (its file), named in the error.
+
+    Returns
+    -------
+    box : tuple of 4 float
+        x, y, w, h, 1-based px.
+
+    Raises
+    ------
+    TargetNotInView
+        Nothing of the target projects into the image, or the part that
+        does is wholly hidden (a tracker started there would learn the
+        occluder): the scene's start must be changed, no tracker is to blame.
+    """
+    box = np.asarray(truth.box, float)
+    where = f"{source}: frame 0 (t = 0 s)"
+    if not (np.all(np.isfinite(box)) and box[2] > 0 and box[3] > 0):
+        raise TargetNotInView(f"{where}: the target is not in the camera's view (at {truth.distance:.1f} m), so no "
+                              "tracker can start on it; move vehicle.start_pos_m or aim the gimbal at it")
+    if truth.visible_fraction == 0.0:  # NaN: not measured, the box stands
+        raise TargetNotInView(f"{where}: the target is in view but wholly hidden, so no tracker can start on it; "
+                              "move vehicle.start_pos_m")
+    return tuple(float(v) for v in box)
 
 
 class GroundTruth:
@@ -184,6 +250,8 @@ class GroundTruth:
         # moving parts (limbs, propellers) are posed per frame: keep each sample in its own geom's frame
         self._points_geom = np.vstack(local_geom)
         self._point_geom = np.repeat(self.target_geoms, [len(p) for p in per_geom])
+        ends = np.cumsum([len(p) for p in per_geom])
+        self._geom_spans = list(zip((ends - np.diff(ends, prepend=0)).tolist(), ends.tolist()))  # each geom's rows
         centre = 0.5 * (self.points_body.min(axis=0) + self.points_body.max(axis=0))
         self.centre_body = centre
         self._model = model
@@ -382,29 +450,37 @@ class GroundTruth:
 
     def measure(self, data: mujoco.MjData, cam_pos: np.ndarray, cam_rot: np.ndarray, state: TargetState,
                 visibility: bool = True) -> FrameTruth:
-        """Ground truth for the current ``data`` (call after kinematics are up to date)."""
+        """Ground truth for the current ``data`` (call after kinematics are up to date).
+
+        The box is that of the target's part inside the view frustum: each
+        geom's outline (the hull of its samples) is cut at ``NEAR_M`` before
+        the camera and at the image's borders before its box is taken, so a
+        target beside or behind the camera, or reaching behind it, is never
+        boxed by points that cannot be seen.
+        """
         K = self.K
         pts = self.target_points_world(data)
         uv, depth = project(pts, cam_pos, cam_rot, K)
         centre_w = data.xmat[self.target_body].reshape(3, 3) @ self.centre_body + data.xpos[self.target_body]
         cuv, cdepth = project(centre_w[None, :], cam_pos, cam_rot, K)
-        in_front = depth > 0.05
+        in_front = depth > NEAR_M
         nan4 = np.full(4, np.nan)
         box, raw = nan4, nan4
+        size = np.array([K.width, K.height], float)
         if in_front.any():
             p = uv[in_front]
             lo, hi = p.min(axis=0), p.max(axis=0)
-            if not in_front.all():  # part behind the camera: the outline reaches the border
-                lo, hi = np.minimum(lo, 0.0), np.maximum(hi, [K.width, K.height])
+            if in_front.all() and np.all(lo >= 0) and np.all(hi <= size):  # wholly in view: nothing to cut
+                clo, chi = lo, hi
+            else:
+                lo, hi, clo, chi = self._frustum_extent(pts, uv, depth, in_front, cam_pos, cam_rot, size)
             raw = np.array([lo[0] + 1, lo[1] + 1, hi[0] - lo[0], hi[1] - lo[1]])
-            clo = np.clip(lo, 0, [K.width, K.height])
-            chi = np.clip(hi, 0, [K.width, K.height])
             if np.all(chi > clo):
                 box = np.array([clo[0] + 1, clo[1] + 1, chi[0] - clo[0], chi[1] - clo[1]])
-        in_frame = bool(cdepth[0] > 0.05 and 0 <= cuv[0, 0] < K.width and 0 <= cuv[0, 1] < K.height)
+        in_frame = bool(cdepth[0] > NEAR_M and 0 <= cuv[0, 0] < K.width and 0 <= cuv[0, 1] < K.height)
         vis = float("nan")
         if visibility and self.visibility is not None:
-            if not np.isfinite(box).all():
+            if not np.isfinite(box).all():  # nothing of it in the image: nothing of it is seen
                 vis = 0.0
             elif self.visibility == "rays":
                 vis = self.ray_visible_fraction(data, cam_pos, -cam_rot[:, 2])  # MuJoCo cameras look along -z
@@ -413,6 +489,56 @@ class GroundTruth:
         return FrameTruth(box=box, box_unclipped=raw, in_frame=in_frame, visible_fraction=vis,
                           position=np.asarray(state.position, float), velocity=np.asarray(state.velocity, float),
                           yaw=float(state.yaw), distance=float(np.linalg.norm(centre_w - cam_pos)))
+
+    def _frustum_extent(self, pts: np.ndarray, uv: np.ndarray, depth: np.ndarray, in_front: np.ndarray,
+                        cam_pos: np.ndarray, cam_rot: np.ndarray, size: np.ndarray) -> tuple[np.ndarray, ...]:
+        """Image extents of the target cut at the near plane: before (lo, hi) and after (clo, chi) the image's borders.
+
+        Per geom, the outline of what lies beyond ``NEAR_M`` is projected
+        (:meth:`_near_plane_cut` adds where the outline crosses the plane);
+        that convex polygon is clipped to the image rectangle, and the boxes
+        of the clipped polygons are joined. ``clo >= chi`` somewhere when no
+        part is in the image. Extents are (2,) x, y px, 0 at the left/top edge.
+        """
+        pc = (pts - cam_pos) @ cam_rot  # camera frame: x right, y up, z backward
+        lo, hi = np.full(2, np.inf), np.full(2, -np.inf)
+        clo, chi = np.full(2, np.inf), np.full(2, -np.inf)
+        for start, stop in self._geom_spans:
+            front = in_front[start:stop]
+            if not front.any():
+                continue
+            p = uv[start:stop][front]
+            if not front.all():
+                p = np.vstack([p, self._near_plane_cut(pc[start:stop], depth[start:stop], front)])
+            glo, ghi = p.min(axis=0), p.max(axis=0)
+            lo, hi = np.minimum(lo, glo), np.maximum(hi, ghi)
+            if np.all(glo >= 0) and np.all(ghi <= size):
+                inside = p
+            else:
+                inside = clip_to_rect(convex_hull_2d(p), size)
+            if len(inside):
+                clo, chi = np.minimum(clo, inside.min(axis=0)), np.maximum(chi, inside.max(axis=0))
+        if not np.all(np.isfinite(clo)):
+            clo, chi = np.zeros(2), np.zeros(2)  # nothing in the image: an empty extent
+        return lo, hi, np.clip(clo, 0, size), np.clip(chi, 0, size)
+
+    def _near_plane_cut(self, pc: np.ndarray, depth: np.ndarray, front: np.ndarray) -> np.ndarray:
+        """Image points, (M, 2) px, where one geom's outline crosses the plane ``NEAR_M`` before the camera.
+
+        ``pc`` are the geom's samples in the camera frame (N, 3), m, ``depth``
+        theirs (N,), ``front`` which lie beyond the plane (N,). The samples
+        enclose the geom, so its hull cut by the plane is the hull of the
+        samples beyond it and of the points where the segments from those to
+        the samples before it cross it. Samples behind the camera are never
+        projected (they would land mirrored).
+        """
+        K = self.K
+        pf, pb = pc[front], pc[~front]
+        df, db = depth[front], depth[~front]
+        t = (df[:, None] - NEAR_M) / (df[:, None] - db[None, :])  # (F, B) in (0, 1]: where depth is NEAR_M
+        cross = pf[:, None, :2] + t[..., None] * (pb[None, :, :2] - pf[:, None, :2])  # (F, B, 2) x, y, m
+        return np.column_stack([K.cx + K.fx * cross[..., 0].ravel() / NEAR_M,
+                                K.cy - K.fy * cross[..., 1].ravel() / NEAR_M])
 
     def _aim_truth_camera(self, data, pts_world, cam_pos, cam_rot) -> tuple[Intrinsics, np.ndarray]:
         """Point the spare camera at the target, zoomed to fit it; returns its intrinsics and rotation."""

@@ -46,6 +46,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from scenes.loader import MAX_DURATION_S, SCENES_DIR, SceneError, load_scene
+from sim.run_folder import RunFolderBusy, RunFolderLock
 from sim.seeds import MAX_SEED
 
 from . import machine, stats
@@ -53,6 +54,10 @@ from .pool import StopSignals, SweepWarning, WorkerPool, usable_cores
 
 INTERRUPTED = "interrupted"  # the runner's error for a run stopped by a signal: such a run has no record
 Tracking = Literal["auto", "inline", "process"]
+
+
+class SweepFolderBusy(SceneError):
+    """Another sweep is writing into the sweep folder (the CLI says so in one line, exit 2)."""
 
 
 @dataclass(frozen=True)
@@ -435,14 +440,31 @@ def run_sweep(sweep: Sweep, out: Path, workers: int = 1, ray_address: str | None
     Besides ``runs/`` this writes ``results.csv`` and ``summary.json`` (see
     :func:`write_sweep_summary`), also when the sweep is stopped: then they
     hold the runs finished before the signal.
+
+    The sweep owns ``out`` while it runs, as a run owns its folder
+    (:class:`sim.run_folder.RunFolderLock`): two sweeps into one folder
+    would both run every pending run.
+
+    Raises
+    ------
+    SweepFolderBusy
+        Another sweep holds ``out``; nothing is run or written.
     """
     if check:
         check_trackers(sweep.trackers)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        lock = RunFolderLock(out)
+    except RunFolderBusy:
+        raise SweepFolderBusy(f"{out}: another sweep is writing into this folder; wait for it to end (then run "
+                              "the same command to go on) or choose another --out") from None
     own_stop = stop is None
     if own_stop:
         stop = StopSignals().__enter__()
     try:
-        records = _run(sweep, Path(out), workers, ray_address, progress, retry_failed, tracking, stop, reuse_builds)
+        with lock:
+            records = _run(sweep, out, workers, ray_address, progress, retry_failed, tracking, stop, reuse_builds)
     finally:
         if own_stop:
             stop.__exit__(None, None, None)

@@ -822,3 +822,50 @@ def test_a_sweep_records_its_machine_and_warns_when_a_later_one_computes_differe
     with pytest.warns(SweepWarning, match="computes floating point differently"):
         run_sweep(sw, out, workers=1)
     assert machine.read(out)["numeric"]["opencv"] == "0" * 16  # the first machine's record is kept
+
+
+# ---------------------------------------------------------------- a sweep owns its folder
+
+_HOLDING_SWEEP = """
+import json, sys
+from pathlib import Path
+import sim.experiments.sweep as sweep_module
+from tests.sim.test_sweep import _fake_execute
+
+def held(spec, tracker_process=True, reuse_builds=True):
+    print("running", flush=True)
+    sys.stdin.readline()  # the first run waits for the test's go; the others find the pipe closed
+    return _fake_execute(spec, tracker_process, reuse_builds)
+
+sweep_module.execute = held
+sweep_module.run_sweep(sweep_module.load_sweep(sys.argv[1]), Path(sys.argv[2]), check=False)
+print("done", flush=True)
+"""
+
+
+def test_a_second_sweep_into_a_busy_folder_is_refused_in_one_line(tmp_path, capfd, fake_runs):
+    from sim.cli import main
+
+    sweep_file = _sweep_file(tmp_path)
+    out = tmp_path / "out"
+    first = subprocess.Popen([sys.executable, "-c", _HOLDING_SWEEP, str(sweep_file), str(out)], cwd=REPO,
+                             stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    try:
+        assert first.stdout.readline().strip() == "running"  # the first sweep is in its first run
+        capfd.readouterr()
+        assert main(["sweep", str(sweep_file), "--out", str(out), "--quiet"]) == 2
+        err = [ln for ln in capfd.readouterr().err.splitlines() if ln.strip()]
+        assert err == [f"uavtrack sweep: error: {out}: another sweep is writing into this folder; wait for it to end "
+                       "(then run the same command to go on) or choose another --out"], err
+        assert fake_runs == []  # the second sweep ran nothing
+    finally:
+        first.stdin.close()
+        rest = first.stdout.read()
+        first.wait(timeout=60)
+        first.stdout.close()
+    assert first.returncode == 0 and rest.split() == ["running", "done"], rest
+    summary = json.loads((out / "summary.json").read_text())
+    assert [s["runs_executed"] for s in summary["sessions"]] == [2]  # only the first sweep's session, its 2 runs
+    # the folder is free again: a later sweep goes on where the first ended (nothing left to run)
+    assert len(run_sweep(load_sweep(sweep_file), out, check=False)) == 2 and fake_runs == []
+    assert len(json.loads((out / "summary.json").read_text())["sessions"]) == 1  # one that ran nothing adds none

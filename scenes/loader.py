@@ -411,6 +411,7 @@ def _nesting_depth(data) -> tuple[int, str]:
 
 
 def _set_path(data: dict, path: str, value, source: str) -> None:
+    """Set ``path`` in parsed TOML ``data``; a table value merges into the table there (see :func:`_merge`)."""
     parts = path.split(".")
     node = data
     for part in parts[:-1]:
@@ -418,11 +419,29 @@ def _set_path(data: dict, path: str, value, source: str) -> None:
         if not isinstance(child, dict):
             raise SceneError(f"{source}: {path}: {part} is not a table")
         node = child
-    node[parts[-1]] = value
+    last = parts[-1]
+    if isinstance(value, dict) and isinstance(node.get(last), dict):
+        _merge(node[last], value)
+    else:
+        node[last] = copy.deepcopy(value)  # later overrides merge into it: never into the caller's value
+
+
+def _merge(table: dict, value: dict) -> None:
+    """Merge ``value`` into ``table`` in place: its keys win, tables in both merge recursively."""
+    for key, sub in value.items():
+        if isinstance(sub, dict) and isinstance(table.get(key), dict):
+            _merge(table[key], sub)
+        else:
+            table[key] = copy.deepcopy(sub)
 
 
 def scene_from_dict(data: dict, source: str, overrides: dict[str, Any] | None = None) -> SceneConfig:
-    """Build and validate a scene from parsed TOML, applying dotted-path overrides first."""
+    """Build and validate a scene from parsed TOML, applying dotted-path overrides first, in order.
+
+    A table-valued override merges into the table at its path (the keys it
+    names win; the others keep the file's values): ``{"disturbances":
+    {"gust_std_mps": 1.0}}`` changes the gusts alone.
+    """
     depth, where = _nesting_depth(data)
     if depth > MAX_NESTING:
         shown = where if len(where) <= 60 else where[:60] + "..."

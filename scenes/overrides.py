@@ -9,6 +9,7 @@ from typing import Any
 from .loader import SceneError
 
 _KEY_PATH = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(?:\.[A-Za-z_][A-Za-z0-9_]*)*")
+_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 
 def parse_assignment(text: str) -> tuple[str, Any]:
@@ -42,10 +43,42 @@ def parse_assignment(text: str) -> tuple[str, Any]:
 
 
 def parse_assignments(items: list[str] | None) -> dict[str, Any]:
-    """Every ``--set`` argument, in order (a key given twice keeps its last value)."""
+    """Every ``--set`` argument, in order, as the leaf key paths they set.
+
+    A table value sets each of its keys (``camera={height=240}`` is
+    ``camera.height=240``): it merges into the scene's table instead of
+    replacing it, so keys it does not name keep their values. A later
+    argument wins over an earlier one that sets the same key or a key under
+    it (``camera.width=480`` then ``camera={width=320}`` flies 320). The
+    result is what the scene flies with, as recorded in ``summary.json``.
+    An empty table (``camera={}``) is kept as is: it changes nothing in a
+    table, and is refused where the key is not one.
+
+    Raises
+    ------
+    SceneError
+        A malformed argument (:func:`parse_assignment`), or a table key that
+        is not a plain name (``camera={"a.b"=1}``).
+    """
     out: dict[str, Any] = {}
     for item in items or []:
         key, value = parse_assignment(item)
-        out.pop(key, None)
-        out[key] = value
+        for path, leaf in _leaves(key, value, item):
+            merges = isinstance(leaf, dict)  # an empty table: the keys under it stand
+            for earlier in [k for k in out if k == path or (not merges and k.startswith(path + "."))]:
+                del out[earlier]  # replaced by this later value
+            out[path] = leaf
+    return out
+
+
+def _leaves(key: str, value: Any, item: str) -> list[tuple[str, Any]]:
+    """(key path, value) of every non-table value under ``key`` (an empty table is a value), in order."""
+    if not isinstance(value, dict) or not value:
+        return [(key, value)]
+    out = []
+    for name, sub in value.items():
+        if not _NAME.fullmatch(name):
+            shown = item if item.isprintable() else repr(item)
+            raise SceneError(f"--set {shown}: {key}: table key {name!r} is not a name (e.g. width)")
+        out.extend(_leaves(f"{key}.{name}", sub, item))
     return out

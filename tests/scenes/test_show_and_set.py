@@ -35,6 +35,50 @@ def test_overrides_apply_and_round_trip():
     assert scene_from_dict(tomllib.loads(show_scene("chase_car", sets)), "<printed>") == cfg
 
 
+def test_a_table_valued_set_merges_into_the_scene_table_instead_of_replacing_it():
+    # issue 27: disturbances={gust_std_mps=1.0} on vibration used to drop the imbalance (120 -> 0) and the
+    # compliant mount (true -> false), every key the table did not name falling back to its default
+    base = load_scene("vibration")
+    assert base.disturbances.imbalance_gmm == 120.0 and base.disturbances.mount_compliant
+    sets = parse_assignments(["disturbances={gust_std_mps=1.0}"])
+    assert sets == {"disturbances.gust_std_mps": 1.0}
+    want = dataclasses.replace(base.disturbances, gust_std_mps=1.0)
+    assert load_scene("vibration", sets).disturbances == want
+    # a table handed to the loader itself (a sweep's grid value, the environment's overrides) merges too
+    table = {"disturbances": {"gust_std_mps": 1.0}}
+    assert load_scene("vibration", table).disturbances == want
+    assert table == {"disturbances": {"gust_std_mps": 1.0}}  # the caller's value is left as it was
+    # nested tables merge recursively
+    nested = load_scene("chase_car", parse_assignments(["flight={chase={mode=\"orbit\"}}"]))
+    chase = load_scene("chase_car")
+    assert nested.flight == dataclasses.replace(chase.flight, chase=dataclasses.replace(chase.flight.chase,
+                                                                                         mode="orbit"))
+
+
+@pytest.mark.parametrize("args, width, height", [
+    (["camera.width=480", "camera={height=240}"], 480, 240),  # issue 27: flew 640 x 240, recorded width 480
+    (["camera.width=480", "camera={width=320, height=240}"], 320, 240),  # the later key wins
+    (["camera={width=320, height=240}", "camera.width=480"], 480, 240),
+    (["camera={height=240}", "camera={}"], 640, 240),  # an empty table changes nothing
+])
+def test_sets_apply_in_order_and_the_recorded_overrides_are_what_flies(args, width, height):
+    sets = parse_assignments(args)  # what the run flies with, and what its summary.json records
+    cfg = load_scene("chase_car", sets)
+    assert (cfg.camera.width, cfg.camera.height) == (width, height)
+    assert all(not isinstance(v, dict) or not v for v in sets.values())  # leaf key paths only
+    expected = {"camera.width": width} if width != 640 else {}
+    assert {k: v for k, v in sets.items() if k != "camera"} == {**expected, "camera.height": height}
+    # the record alone, applied key by key, gives the same scene
+    assert load_scene("chase_car", dict(sets)) == cfg
+
+
+def test_a_table_set_with_a_key_that_is_not_a_name_is_refused_in_one_line():
+    with pytest.raises(SceneError, match=r"--set camera=\{\"a\.b\"=1\}: camera: table key 'a\.b' is not a name"):
+        parse_assignments(['camera={"a.b"=1}'])
+    with pytest.raises(SceneError, match="seed"):
+        load_scene("chase_car", parse_assignments(["seed={}"]))
+
+
 def test_the_emitter_escapes_strings_and_keeps_floats_exact():
     base = load_scene("chase_car")
     cfg = dataclasses.replace(base, description='quote " back\\slash\ttab\nline \x7f é',

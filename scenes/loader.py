@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import hashlib
 import math
 import re
 import tomllib
@@ -481,6 +482,27 @@ def load_scene(name_or_path: str | Path, overrides: dict[str, Any] | None = None
     data = _parse_toml(path)
     data.setdefault("name", path.stem)
     return scene_from_dict(data, str(path), overrides)
+
+
+def scene_file(name_or_path: str | Path) -> dict[str, str]:
+    """Where a run's scene came from: ``{"path": absolute path, "sha256": hex digest of the file's bytes}``.
+
+    The scene's ``name`` says which scene it started from (a file written by
+    ``uavtrack scenes show NAME --set ...`` keeps NAME), the digest which
+    text flew: two runs of one name with different digests flew different
+    scenes.
+
+    Raises
+    ------
+    SceneError
+        The file cannot be read (it was read a moment ago to load the scene).
+    """
+    path = resolve_scene_path(name_or_path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise SceneError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    return {"path": str(path.resolve()), "sha256": hashlib.sha256(raw).hexdigest()}
 
 
 def read_toml_text(path: Path) -> str:

@@ -546,10 +546,12 @@ def _fly_observed(args, cfg, out: Path, loop, rrd: Path | None, connect: str | N
     """Attach the rerun log (if any), run the loop and report; returns the exit code."""
     from tqdm import tqdm
 
+    from scenes.loader import scene_file
     from sim.loop.runner import write_summary
     from sim.rerun.rrd_file import LogWriteError
     from tracker.errors import TrackerInputError
 
+    source = scene_file(scene_path)  # the file's path and digest, read before the flight (summary.json's scene_file)
     logger = None
     if rrd is not None or args.spawn or connect:
         from sim.rerun.loop_logger import RerunLogger, RerunLogOptions, RerunSinks, VideoOptions
@@ -582,7 +584,8 @@ def _fly_observed(args, cfg, out: Path, loop, rrd: Path | None, connect: str | N
 
     try:
         summary = write_summary(record, out, overrides=parse_assignments(args.set),
-                                extra={"rerun_log": logger.report()} if logger is not None else None)
+                                extra={"scene_file": source,
+                                       **({"rerun_log": logger.report()} if logger is not None else {})})
     except OSError as exc:  # a full disk: say what is kept
         stopped = f"; the run had stopped: {record.error}" if record.error else ""
         raise CLIError(f"{exc.filename}: {exc.strerror or exc}: no summary written; the {len(record)} frames "

@@ -8,7 +8,7 @@ import tomllib
 import pytest
 
 from scenes.config import SceneConfig
-from scenes.loader import SceneError, list_scene_names, load_scene, scene_from_dict
+from scenes.loader import SCENES_DIR, SceneError, list_scene_names, load_scene, scene_file, scene_from_dict
 from scenes.overrides import parse_assignment, parse_assignments
 from scenes.toml_out import dumps
 from sim.cli import main
@@ -123,3 +123,28 @@ def test_scenes_show_refuses_bad_overrides_in_one_line(capfd, args, names):
     assert main(["scenes", "show", "chase_car", *args]) == 2
     line = _one_line(capfd)
     assert line.startswith("uavtrack scenes: error: ") and all(n in line for n in names), line
+
+
+@pytest.mark.rendering
+def test_a_run_records_its_scene_file_and_digest(tmp_path, capfd):
+    # issue 27: a run of a file written by `scenes show vibration --set ...` recorded the scene as vibration with
+    # overrides {}: its summary now names the file and its SHA-256, which tells that file from the shipped scene
+    import hashlib
+    import json
+
+    small = ["camera.width=160", "camera.height=120", "environment.texture_px=256"]
+    sets = [a for s in [*small, "disturbances={gust_std_mps=1.0}"] for a in ("--set", s)]
+    assert main(["scenes", "show", "vibration", *sets]) == 0
+    scene = tmp_path / "gusty.toml"
+    scene.write_text(capfd.readouterr().out)
+    out = tmp_path / "run"
+    assert main(["run", str(scene), "--tracker", "oracle", "--duration", "0.1", "--no-rrd", "--out", str(out),
+                 "--quiet"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert (summary["scene"], summary["overrides"]) == ("vibration", {})  # as before: the name the file keeps
+    assert summary["scene_file"] == {"path": str(scene.resolve()),
+                                     "sha256": hashlib.sha256(scene.read_bytes()).hexdigest()}
+    shipped = scene_file("vibration")  # what a run of the shipped scene records
+    assert shipped == {"path": str((SCENES_DIR / "vibration.toml").resolve()),
+                       "sha256": hashlib.sha256((SCENES_DIR / "vibration.toml").read_bytes()).hexdigest()}
+    assert shipped["sha256"] != summary["scene_file"]["sha256"]

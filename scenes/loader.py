@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import hashlib
 import math
 import re
 import tomllib
@@ -411,6 +412,7 @@ def _nesting_depth(data) -> tuple[int, str]:
 
 
 def _set_path(data: dict, path: str, value, source: str) -> None:
+    """Set ``path`` in parsed TOML ``data``; a table value merges into the table there (see :func:`_merge`)."""
     parts = path.split(".")
     node = data
     for part in parts[:-1]:
@@ -418,11 +420,29 @@ def _set_path(data: dict, path: str, value, source: str) -> None:
         if not isinstance(child, dict):
             raise SceneError(f"{source}: {path}: {part} is not a table")
         node = child
-    node[parts[-1]] = value
+    last = parts[-1]
+    if isinstance(value, dict) and isinstance(node.get(last), dict):
+        _merge(node[last], value)
+    else:
+        node[last] = copy.deepcopy(value)  # later overrides merge into it: never into the caller's value
+
+
+def _merge(table: dict, value: dict) -> None:
+    """Merge ``value`` into ``table`` in place: its keys win, tables in both merge recursively."""
+    for key, sub in value.items():
+        if isinstance(sub, dict) and isinstance(table.get(key), dict):
+            _merge(table[key], sub)
+        else:
+            table[key] = copy.deepcopy(sub)
 
 
 def scene_from_dict(data: dict, source: str, overrides: dict[str, Any] | None = None) -> SceneConfig:
-    """Build and validate a scene from parsed TOML, applying dotted-path overrides first."""
+    """Build and validate a scene from parsed TOML, applying dotted-path overrides first, in order.
+
+    A table-valued override merges into the table at its path (the keys it
+    names win; the others keep the file's values): ``{"disturbances":
+    {"gust_std_mps": 1.0}}`` changes the gusts alone.
+    """
     depth, where = _nesting_depth(data)
     if depth > MAX_NESTING:
         shown = where if len(where) <= 60 else where[:60] + "..."
@@ -462,6 +482,27 @@ def load_scene(name_or_path: str | Path, overrides: dict[str, Any] | None = None
     data = _parse_toml(path)
     data.setdefault("name", path.stem)
     return scene_from_dict(data, str(path), overrides)
+
+
+def scene_file(name_or_path: str | Path) -> dict[str, str]:
+    """Where a run's scene came from: ``{"path": absolute path, "sha256": hex digest of the file's bytes}``.
+
+    The scene's ``name`` says which scene it started from (a file written by
+    ``uavtrack scenes show NAME --set ...`` keeps NAME), the digest which
+    text flew: two runs of one name with different digests flew different
+    scenes.
+
+    Raises
+    ------
+    SceneError
+        The file cannot be read (it was read a moment ago to load the scene).
+    """
+    path = resolve_scene_path(name_or_path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise SceneError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    return {"path": str(path.resolve()), "sha256": hashlib.sha256(raw).hexdigest()}
 
 
 def read_toml_text(path: Path) -> str:

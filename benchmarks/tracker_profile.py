@@ -37,7 +37,7 @@ import cv2  # noqa: E402
 import numpy as np  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from tracker import cpcf, scale, solver  # noqa: E402
+from tracker import cpcf, samples, scale, solver  # noqa: E402
 from tracker.benchmark import load_dataset  # noqa: E402
 from tracker.benchmark.runner import run_tracker  # noqa: E402
 from tracker.features import FeatureExtractor  # noqa: E402
@@ -75,7 +75,7 @@ class StageClock:
 
 def instrument(clock: StageClock) -> None:
     """Replace the tracker's internal call sites by timed wrappers (process-wide)."""
-    cpcf.extract_patch = clock.wrap("trans.crop+resize", cpcf.extract_patch)
+    samples.extract_patch = clock.wrap("trans.crop+resize", samples.extract_patch)
     scale.extract_patch = clock.wrap("scale.crop+resize", scale.extract_patch)
     scale.resize_auto = clock.wrap("scale.crop+resize", scale.resize_auto)
     scale.fhog_batch = clock.wrap("scale.fhog", scale.fhog_batch)

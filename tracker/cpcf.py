@@ -12,14 +12,14 @@ from .color_names import CN_TABLE_ENV, FETCH_COMMAND, auto_cn_table, check_cn_ta
 from .errors import AssetWarning
 from .confidence import ramp
 from .features import FeatureExtractor, FeatureLayout
-from .frames import FrameGuard, check_box
+from .frames import FrameGuard, box_around, box_centre, check_box, is_color_frame, working_image
 from .params import CPCFParams
-from .patches import extract_patch
-from .peak import (centred_response, psrm, round_half_away, shifted_response, signed_frequencies,
+from .peak import (centred_response, gaussian_label, psrm, round_half_away, shifted_response, signed_frequencies,
                    subcell_peak)
 from .result import TrackResult
+from .samples import WindowedSampler, region_by_pixels
 from .scale import ScaleFilter
-from .solver import PaperSolver, ReferenceSolver, make_setup
+from .solver import PaperSolver, ReferenceSolver, box_window, make_setup
 
 _CN_MISSING_WARNED = False
 
@@ -94,41 +94,30 @@ class CPCFTracker:
         p = self.params
         frame = self._guard.start(frame)
         x, y, w, h = check_box(box, frame.shape[:2])
-        self._is_color = frame.ndim == 3 and frame.shape[2] == 3 and not np.array_equal(frame[..., 2], frame[..., 1])
+        self._is_color = is_color_frame(frame)
         image = self._to_working(frame)
 
-        self.pos = np.array([y + (h - 1) / 2.0, x + (w - 1) / 2.0])
+        self.pos = box_centre((x, y, w, h))
         target_hw = np.array([h, w], np.float64)
-        search_area = float(np.prod(target_hw * p.search_area_scale))
-        if search_area > p.max_image_sample_size:
-            self.scale = math.sqrt(search_area / p.max_image_sample_size)
-        elif search_area < p.min_image_sample_size:
-            self.scale = math.sqrt(search_area / p.min_image_sample_size)
-        else:
-            self.scale = 1.0
-        self._scale0 = self.scale
-        self.base_hw = target_hw / self.scale
         cell = p.cell_size
-        side = math.sqrt(float(np.prod(self.base_hw * p.search_area_scale)))
-        self.sample_side = int(max(round_half_away(side / cell), 2) * cell)
-        n = self.sample_side // cell
+        region = region_by_pixels(target_hw, p.search_area_scale, p.min_image_sample_size,
+                                  p.max_image_sample_size, cell)
+        self.scale = self._scale0 = region.scale
+        self.base_hw = region.base_hw
+        self.sample_side = region.sample_side
+        n = region.cells
 
         use_cn = p.use_color_names and self._is_color and self._cn_table is not None
         self.layout = FeatureLayout(gray=p.use_gray, fhog=p.use_fhog, color_names=use_cn)
         self.features = self.layout.names
         self._extractor = FeatureExtractor(self.layout, self._cn_table if use_cn else None, cell)
-        self._feat = self._extractor.allocate(self.sample_side)
-        self._cos = (np.hanning(n)[:, None] * np.hanning(n)[None, :]).astype(np.float32)
+        self._sampler = WindowedSampler(self._extractor, self.sample_side, self._is_color)
 
         freqs = signed_frequencies(n)
         self._ky = freqs
         self._kx = freqs
-        sigma = math.sqrt(math.floor(self.base_hw[1] / cell) * math.floor(self.base_hw[0] / cell)) * p.output_sigma_factor
-        label = np.exp(-0.5 * (freqs[:, None] ** 2 + freqs[None, :] ** 2) / sigma**2)
-        reg = np.full((n, n), p.reg_window_max)
-        box_cells = np.floor(self.base_hw / cell).astype(int)
-        r0, c0 = n // 2 - box_cells[0] // 2, n // 2 - box_cells[1] // 2
-        reg[max(r0, 0):max(r0 + box_cells[0], 0), max(c0, 0):max(c0 + box_cells[1], 0)] = p.reg_window_min
+        label = gaussian_label(freqs, region.label_sigma * p.output_sigma_factor)
+        reg = box_window(n, region.box_cells, p.reg_window_min, p.reg_window_max)
         setup = make_setup(label, reg, p.gamma, p.admm_mu_init, p.admm_mu_scale, p.admm_mu_max, p.admm_iterations)
         solver_cls = ReferenceSolver if p.variant == "reference" else PaperSolver
         self._solver = solver_cls(setup, self.layout.channels)
@@ -180,29 +169,21 @@ class CPCFTracker:
     def _detect_response(self, xtf: np.ndarray) -> np.ndarray:
         """Unshifted detection response of a sample spectrum, shape (H, W), float64."""
         scores = np.einsum("dhw,dhw->hw", np.conj(self._filter), xtf)
-        return sfft.irfft2(scores, s=self._feat.shape[1:], workers=1).astype(np.float64)
+        return sfft.irfft2(scores, s=self._sampler.shape, workers=1).astype(np.float64)
 
     def _consistency(self, shifted_map: np.ndarray) -> np.ndarray:
         """C = R' (new filter on the model) correlated with M, fftshifted, float32."""
-        shape = self._feat.shape[1:]
+        shape = self._sampler.shape
         r_new = np.einsum("dhw,dhw->hw", np.conj(self._filter), self._model_xf)
         c = sfft.irfft2(np.conj(r_new) * sfft.rfft2(np.fft.ifftshift(shifted_map)), s=shape)
         return np.fft.fftshift(c).astype(np.float32)
 
     def _to_working(self, frame: np.ndarray) -> np.ndarray:
         """The frame as (H, W, C) uint8: colour frames stay BGR (the features read them as RGB)."""
-        if frame.ndim == 2:
-            return frame[:, :, None]
-        if not self._is_color:
-            return np.ascontiguousarray(frame[:, :, :1])
-        return frame
+        return working_image(frame, self._is_color)
 
     def _sample_spectrum(self, image: np.ndarray, pos_yx) -> np.ndarray:
-        sz = int(round_half_away(self.sample_side * self.scale))
-        patch = extract_patch(image, pos_yx, (sz, sz), (self.sample_side, self.sample_side))
-        self._extractor.compute(patch, self._feat, bgr=self._is_color)
-        self._feat *= self._cos
-        return sfft.rfft2(self._feat, workers=1)
+        return self._sampler.spectrum(image, pos_yx, int(round_half_away(self.sample_side * self.scale)))
 
     def _dynamic_factor(self, score: float) -> float:
         p = self.params
@@ -222,8 +203,7 @@ class CPCFTracker:
         self._filter = self._solver.solve(self._model_xf, solver_input, h_k)
 
     def _box(self) -> tuple[float, float, float, float]:
-        h, w = self.base_hw * self.scale
-        box = (self.pos[1] - (w - 1) / 2.0, self.pos[0] - (h - 1) / 2.0, w, h)
+        box = box_around(self.pos, self.base_hw * self.scale)
         if self.params.round_output_box:
             box = tuple(round_half_away(v) for v in box)
         return tuple(float(v) for v in box)

@@ -67,3 +67,29 @@ class FrameGuard:
         if frame.shape != self.shape:
             raise TrackerInputError(f"frame shape changed mid-sequence: {frame.shape}, first frame was {self.shape}")
         return frame
+
+
+def is_color_frame(frame: np.ndarray) -> bool:
+    """A 3-channel frame whose channels differ (a gray image stored as BGR is not colour)."""
+    return frame.ndim == 3 and frame.shape[2] == 3 and not np.array_equal(frame[..., 2], frame[..., 1])
+
+
+def working_image(frame: np.ndarray, color: bool) -> np.ndarray:
+    """The frame as (H, W, C) uint8: colour frames stay BGR (not copied), others become one channel."""
+    if frame.ndim == 2:
+        return frame[:, :, None]
+    if not color:
+        return np.ascontiguousarray(frame[:, :, :1])
+    return frame
+
+
+def box_centre(box) -> np.ndarray:
+    """Centre (row, column) of an (x, y, w, h) box, in the box's pixel convention, float64."""
+    x, y, w, h = box
+    return np.array([y + (h - 1) / 2.0, x + (w - 1) / 2.0])
+
+
+def box_around(pos_yx, hw) -> tuple[float, float, float, float]:
+    """The (x, y, w, h) box of size ``hw`` centred on ``pos_yx``: the inverse of :func:`box_centre`."""
+    h, w = hw
+    return (float(pos_yx[1] - (w - 1) / 2.0), float(pos_yx[0] - (h - 1) / 2.0), float(w), float(h))

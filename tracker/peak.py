@@ -129,10 +129,42 @@ def subcell_peak(response: np.ndarray, ky: np.ndarray, kx: np.ndarray, iteration
     (dy, dx) : float
         Signed displacement in cells.
     """
+    dy, dx, _ = subcell_peak_scored(response, ky, kx, iterations)
+    return dy, dx
+
+
+def subcell_peak_scored(response: np.ndarray, ky: np.ndarray, kx: np.ndarray,
+                        iterations: int) -> tuple[float, float, float]:
+    """:func:`subcell_peak` and the interpolated response at the refined peak.
+
+    Returns
+    -------
+    (dy, dx, score) : float
+        Displacement in cells and the peak value of the response's
+        trigonometric interpolant there (response units times H*W), which
+        ranks the peaks of responses of one shape (the scale search).
+    """
     row, col = first_argmax_colmajor(response)
     spectrum = np.fft.fft2(response.astype(np.float64, copy=False))
-    dy, dx, _, _ = _newton_peak(spectrum, ky, kx, row, col, iterations)
-    return dy, dx
+    dy, dx, score, _ = _newton_peak(spectrum, ky, kx, row, col, iterations)
+    return dy, dx, score
+
+
+def gaussian_label(freqs: np.ndarray, sigma: float) -> np.ndarray:
+    """The desired response: a Gaussian of ``sigma`` cells with its peak at index (0, 0).
+
+    Parameters
+    ----------
+    freqs : ndarray, shape (n,)
+        :func:`signed_frequencies` of the side n.
+    sigma : float
+        Standard deviation in cells.
+
+    Returns
+    -------
+    ndarray, shape (n, n), float64
+    """
+    return np.exp(-0.5 * (freqs[:, None] ** 2 + freqs[None, :] ** 2) / sigma**2)
 
 
 def shifted_response(response: np.ndarray) -> np.ndarray:

@@ -15,6 +15,29 @@ from .patches import extract_patch, resize_auto
 _MIN_MODEL_CELLS = 2
 
 
+def scale_factor_bounds(step: float, sample_side: float, frame_hw, base_hw) -> tuple[float, float]:
+    """The admissible scale factors, as powers of ``step``.
+
+    Parameters
+    ----------
+    step : float
+        Ratio between neighbouring scales (> 1).
+    sample_side : float
+        Translation sample side at scale 1, px: the sample may shrink to 5 px.
+    frame_hw : (int, int)
+        Frame size, px.
+    base_hw : (float, float)
+        Target size at scale 1, px: it may grow to the frame's smaller ratio.
+
+    Returns
+    -------
+    (min_factor, max_factor) : float
+    """
+    min_factor = step ** math.ceil(math.log(5.0 / sample_side) / math.log(step))
+    ratio = min(frame_hw[0] / base_hw[0], frame_hw[1] / base_hw[1])
+    return min_factor, step ** math.floor(math.log(ratio) / math.log(step))
+
+
 class ScaleFilter:
     """33-scale correlation filter that estimates the target's scale change.
 
@@ -50,9 +73,7 @@ class ScaleFilter:
         self.model_hw = (max(int(math.floor(init_target_hw[0] * factor)), min_px),
                          max(int(math.floor(init_target_hw[1] * factor)), min_px))
         self.base_hw = np.asarray(base_target_hw, np.float64)
-        self.min_factor = step ** math.ceil(math.log(5.0 / sample_side) / math.log(step))
-        ratio = min(frame_hw[0] / self.base_hw[0], frame_hw[1] / self.base_hw[1])
-        self.max_factor = step ** math.floor(math.log(ratio) / math.log(step))
+        self.min_factor, self.max_factor = scale_factor_bounds(step, sample_side, frame_hw, self.base_hw)
         self._lr = learning_rate
         self._lam = lam
         self._cell = cell

@@ -1,4 +1,4 @@
-"""CPCF's filter solvers, in the half (rfft2) spectrum.
+"""CPCF's filter solvers, in the half (rfft2) spectrum; STRCF and BACF use the paper solver too.
 
 Every spectrum here has shape (..., H, W//2 + 1): features are real, so
 their spectra are Hermitian, and the detection response only depends on the
@@ -29,12 +29,15 @@ class SolverSetup:
         ADMM penalty per iteration.
     gamma : float
         Consistency weight.
+    temporal : float
+        STRCF's weight mu of ||f - f_prev||^2 (0: no temporal term).
     """
 
     label_f: np.ndarray
     reg_sq: np.ndarray
     mus: tuple[float, ...]
     gamma: float
+    temporal: float = 0.0
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -243,6 +246,11 @@ class PaperSolver:
     solves (c a a^H + T nu I) g = a (y + gamma conj(r) l) - T zeta + T nu w by
     Sherman-Morrison; r is the DFT of the detection response with its peak
     moved to (0, 0), and l = h_k |y|^2 the dynamic label.
+
+    The same iteration solves two peers (``gamma = 0``): STRCF, whose temporal
+    term mu ||f - f_prev||^2 adds T mu to the diagonal and T mu f_prev to the
+    right-hand side, and BACF, whose cropping matrix P is a regulariser of
+    lambda / T on the target box and +inf (a hard zero) elsewhere.
     """
 
     def __init__(self, setup: SolverSetup, channels: int) -> None:
@@ -254,7 +262,8 @@ class PaperSolver:
         self._label_half = setup.label_f[:, :wr].astype(np.float32)
         self._label_sq_half = (setup.label_f[:, :wr] ** 2).astype(np.float32)
 
-    def solve(self, model_xf: np.ndarray, response_f: np.ndarray | None, h_k: float) -> np.ndarray:
+    def solve(self, model_xf: np.ndarray, response_f: np.ndarray | None, h_k: float,
+              previous: np.ndarray | None = None) -> np.ndarray:
         """Train the filter.
 
         Parameters
@@ -263,6 +272,9 @@ class PaperSolver:
         response_f : ndarray, shape (H, W//2+1), complex, or None
             rfft2 of the peak-centred detection response; None on frame 1.
         h_k : float
+        previous : ndarray, shape (D, H, W//2+1), complex64, or None
+            The previous frame's filter, pulled on by ``setup.temporal``
+            (None on the first frame: no temporal term).
 
         Returns
         -------
@@ -280,6 +292,9 @@ class PaperSolver:
             c = 1.0 + st.gamma * (r.real * r.real + r.imag * r.imag)
             target = self._label_half + st.gamma * np.conj(r) * (h_k * self._label_sq_half)
         base = a * target
+        temporal = st.temporal if previous is not None else 0.0
+        if temporal:
+            base = base + np.float32(t * temporal) * previous
         g = np.zeros_like(a)
         w_f = np.zeros_like(a)
         zeta = np.zeros_like(a)
@@ -287,7 +302,8 @@ class PaperSolver:
         for k, nu in enumerate(st.mus):
             q = base if k == 0 else base - np.float32(t) * zeta + np.float32(t * nu) * w_f
             ahq = np.einsum("dhw,dhw->hw", np.conj(a), q)
-            g = (q - a * (ahq / (sxx + t * nu / c))) * np.float32(1.0 / (t * nu))
+            diag = nu + temporal  # exactly nu without the temporal term
+            g = (q - a * (ahq / (sxx + t * diag / c))) * np.float32(1.0 / (t * diag))
             if k == last:
                 break
             w_f = self._project(nu * g + zeta, nu)
@@ -296,7 +312,7 @@ class PaperSolver:
 
 
 def make_setup(label: np.ndarray, reg_window: np.ndarray, gamma: float, mu_init: float,
-               mu_scale: float, mu_max: float, iterations: int) -> SolverSetup:
+               mu_scale: float, mu_max: float, iterations: int, temporal: float = 0.0) -> SolverSetup:
     """Build a :class:`SolverSetup`.
 
     Parameters
@@ -304,7 +320,9 @@ def make_setup(label: np.ndarray, reg_window: np.ndarray, gamma: float, mu_init:
     label : ndarray, shape (H, W)
         Gaussian label with its peak at (0, 0).
     reg_window : ndarray, shape (H, W)
-        Spatial regularisation window s.
+        Spatial regularisation window s (+inf forces the filter to 0 there).
+    temporal : float
+        STRCF's temporal weight mu (0 for CPCF and BACF).
     """
     mus = []
     mu = mu_init
@@ -312,4 +330,28 @@ def make_setup(label: np.ndarray, reg_window: np.ndarray, gamma: float, mu_init:
         mus.append(float(mu))
         mu = min(mu * mu_scale, mu_max)
     label_f = np.real(np.fft.fft2(label))
-    return SolverSetup(label_f=label_f, reg_sq=reg_window.astype(np.float64) ** 2, mus=tuple(mus), gamma=float(gamma))
+    return SolverSetup(label_f=label_f, reg_sq=reg_window.astype(np.float64) ** 2, mus=tuple(mus), gamma=float(gamma),
+                       temporal=float(temporal))
+
+
+def box_window(n: int, box_cells, inside: float, outside: float) -> np.ndarray:
+    """An (n, n) map of ``outside`` with ``inside`` on the target box, centred as the filter is.
+
+    Parameters
+    ----------
+    n : int
+        Filter side in cells.
+    box_cells : (int, int)
+        Target box (rows, columns) in cells; rows n//2 - rows//2 onward (0-based), likewise columns.
+    inside, outside : float
+        Values on and off the box.
+
+    Returns
+    -------
+    ndarray, shape (n, n), float64
+    """
+    reg = np.full((n, n), outside, np.float64)
+    b0, b1 = int(box_cells[0]), int(box_cells[1])
+    r0, c0 = n // 2 - b0 // 2, n // 2 - b1 // 2
+    reg[max(r0, 0):max(r0 + b0, 0), max(c0, 0):max(c0 + b1, 0)] = inside
+    return reg

@@ -8,6 +8,13 @@ from typing import Literal
 from .errors import TrackerInputError
 
 
+def refuse_invalid(owner: str, checks: dict[str, bool]) -> None:
+    """Raise :class:`TrackerInputError` naming every field of ``owner`` whose check is False."""
+    bad = [name for name, ok in checks.items() if not ok]
+    if bad:
+        raise TrackerInputError(f"{owner}: invalid value for {', '.join(bad)}")
+
+
 @dataclass(frozen=True, kw_only=True)
 class CPCFParams:
     """CPCF parameters; every default is the reference value.
@@ -67,9 +74,7 @@ class CPCFParams:
             "features": self.use_gray or self.use_fhog or self.use_color_names,
             "confidence_psrm_floor/full": 0 <= self.confidence_psrm_floor < self.confidence_psrm_full,
         }
-        bad = [name for name, ok in checks.items() if not ok]
-        if bad:
-            raise TrackerInputError(f"CPCFParams: invalid value for {', '.join(bad)}")
+        refuse_invalid("CPCFParams", checks)
 
     def with_(self, **changes) -> "CPCFParams":
         """Return a copy with ``changes`` applied (validated)."""

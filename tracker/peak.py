@@ -86,6 +86,8 @@ def _newton_peak(spectrum, ky, kx, row0, col0, iterations):
         hxx = (-h_xx + ival).real
         hxy = (-h_xy).real
         det = hyy * hxx - hxy * hxy
+        if det == 0.0:
+            break  # a flat response (a blank frame): no curvature to step on; ex, ey still match (py, px)
         py = py - (hxx * grad_y - hxy * grad_x) / det
         px = px - (hyy * grad_x - hxy * grad_y) / det
 

@@ -8,11 +8,13 @@ This is the one list of built-in names. Everything that takes a tracker
 
 from __future__ import annotations
 
+from .bacf import BACFParams, BACFTracker
 from .cpcf import CPCFTracker
 from .errors import TrackerUnavailableError
 from .nanotrack import FETCH_COMMAND, NanoTracker, find_weights, nanotrack_available
 from .opencv_peers import OPENCV_TRACKERS, OpenCVTracker, opencv_available
 from .params import CPCFParams, srdcf_params
+from .strcf import STRCFParams, STRCFTracker
 
 # The variant behind plain "cpcf": the one that measured better on UAV123 (see README).
 DEFAULT_CPCF_VARIANT = "reference"
@@ -24,15 +26,23 @@ CPCF_FAMILY = {
     "srdcf": lambda: srdcf_params(CPCFParams(variant=DEFAULT_CPCF_VARIANT)),
 }
 
+# The seed paper's peers, built in (issue 28): name -> (tracker class, its parameter class).
+PEER_FILTERS = {
+    "bacf": (BACFTracker, BACFParams),
+    "strcf": (STRCFTracker, STRCFParams),
+}
+
 NANOTRACK = "nanotrack"
 
-TRACKER_NAMES = tuple(CPCF_FAMILY) + (NANOTRACK,) + tuple(OPENCV_TRACKERS)
+TRACKER_NAMES = tuple(CPCF_FAMILY) + tuple(PEER_FILTERS) + (NANOTRACK,) + tuple(OPENCV_TRACKERS)
 
 DESCRIPTIONS = {
     "cpcf": f"CPCF ({DEFAULT_CPCF_VARIANT} variant): consistency-pursued correlation filter",
     "cpcf_reference": "CPCF, the reference implementation's label and update rules",
     "cpcf_paper": "CPCF as the paper writes it",
     "srdcf": "SRDCF-style baseline: CPCF without the consistency term",
+    "bacf": "BACF (ICCV 2017): background-aware correlation filter, fHOG, 5-scale search",
+    "strcf": "STRCF (CVPR 2018): spatial-temporal regularised correlation filter, gray + fHOG + CN",
     "nanotrack": "NanoTrack v2 Siamese tracker (OpenCV DNN)",
     "csrt": "OpenCV CSRT (discriminative correlation filter with channel reliability)",
     "kcf": "OpenCV KCF (kernelized correlation filter)",
@@ -46,7 +56,7 @@ def unavailable_reason(name: str) -> str | None:
     NanoTrack needs ``cv2.TrackerNano`` and its weights; CSRT and KCF need
     OpenCV's contrib build.
     """
-    if name in CPCF_FAMILY:
+    if name in CPCF_FAMILY or name in PEER_FILTERS:
         return None
     if name == NANOTRACK:
         if not nanotrack_available():
@@ -68,7 +78,7 @@ def available_trackers() -> list[str]:
     it is built; :func:`unavailable_reason` checks them too.
     """
     return [n for n in TRACKER_NAMES
-            if n in CPCF_FAMILY or (n == NANOTRACK and nanotrack_available()) or opencv_available(n)]
+            if n in CPCF_FAMILY or n in PEER_FILTERS or (n == NANOTRACK and nanotrack_available()) or opencv_available(n)]
 
 
 def default_params(name: str) -> CPCFParams:
@@ -85,10 +95,10 @@ def create_tracker(name: str, params: CPCFParams | None = None, cn_table="auto")
     ----------
     name : str
         One of :data:`TRACKER_NAMES`.
-    params : CPCFParams, optional
-        Overrides the defaults of a CPCF-family tracker.
+    params : CPCFParams, BACFParams or STRCFParams, optional
+        Overrides the defaults of a CPCF-family tracker or a peer filter.
     cn_table : ndarray, path, "auto" or None
-        Color Names table for CPCF-family trackers.
+        Color Names table for CPCF-family trackers and STRCF.
 
     Raises
     ------
@@ -100,6 +110,11 @@ def create_tracker(name: str, params: CPCFParams | None = None, cn_table="auto")
     """
     if name in CPCF_FAMILY:
         return CPCFTracker(params or CPCF_FAMILY[name](), cn_table=cn_table, name=name)
+    if name in PEER_FILTERS:
+        cls, params_cls = PEER_FILTERS[name]
+        if params is not None and not isinstance(params, params_cls):
+            raise TrackerUnavailableError(f"{name!r} takes {params_cls.__name__}, not {type(params).__name__}")
+        return cls(params or params_cls(), cn_table=cn_table, name=name)
     if params is not None and (name == NANOTRACK or name in OPENCV_TRACKERS):
         raise TrackerUnavailableError(f"{name!r} takes no CPCFParams")
     if name == NANOTRACK:

@@ -20,7 +20,7 @@ from .features import FeatureLayout
 from .params import refuse_invalid
 from .peak import round_half_away
 from .samples import SearchRegion, square_side
-from .scale_search import ScaleSearchTracker
+from .scale_search import ScaleSearchTracker, scale_search_checks
 from .solver import SolverSetup, box_window, make_setup
 
 
@@ -58,10 +58,7 @@ class BACFParams:
             "admm_lambda": self.admm_lambda > 0,
             "admm_iterations": self.admm_iterations >= 1,
             "admm_mu_init/beta/max": 0 < self.admm_mu_init and self.admm_beta > 0 and self.admm_mu_max > 0,
-            "newton_iterations": self.newton_iterations >= 0,
-            "number_of_scales": self.number_of_scales >= 1,
-            "scale_step": self.scale_step > 1,
-            "confidence_psr_floor/full": 0 <= self.confidence_psr_floor < self.confidence_psr_full,
+            **scale_search_checks(self),
         })
 
     def with_(self, **changes) -> "BACFParams":

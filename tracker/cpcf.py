@@ -12,7 +12,7 @@ from .color_names import CN_TABLE_ENV, FETCH_COMMAND, auto_cn_table, check_cn_ta
 from .errors import AssetWarning
 from .confidence import ramp
 from .features import FeatureExtractor, FeatureLayout
-from .frames import FrameGuard, box_around, box_centre, check_box, is_color_frame, working_image
+from .frames import FrameGuard, box_around, first_frame, working_image
 from .params import CPCFParams
 from .peak import (centred_response, gaussian_label, psrm, round_half_away, shifted_response, signed_frequencies,
                    subcell_peak)
@@ -92,13 +92,7 @@ class CPCFTracker:
     def initialize(self, frame: np.ndarray, box) -> TrackResult:
         """Start tracking ``box`` (x, y, w, h, 1-based) in ``frame`` (uint8 BGR or gray)."""
         p = self.params
-        frame = self._guard.start(frame)
-        x, y, w, h = check_box(box, frame.shape[:2])
-        self._is_color = is_color_frame(frame)
-        image = self._to_working(frame)
-
-        self.pos = box_centre((x, y, w, h))
-        target_hw = np.array([h, w], np.float64)
+        image, self._is_color, self.pos, target_hw = first_frame(self._guard, frame, box)
         cell = p.cell_size
         region = region_by_pixels(target_hw, p.search_area_scale, p.min_image_sample_size,
                                   p.max_image_sample_size, cell)

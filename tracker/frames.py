@@ -93,3 +93,23 @@ def box_around(pos_yx, hw) -> tuple[float, float, float, float]:
     """The (x, y, w, h) box of size ``hw`` centred on ``pos_yx``: the inverse of :func:`box_centre`."""
     h, w = hw
     return (float(pos_yx[1] - (w - 1) / 2.0), float(pos_yx[0] - (h - 1) / 2.0), float(w), float(h))
+
+
+def first_frame(guard: FrameGuard, frame, box):
+    """Validate a sequence's first frame and box.
+
+    Returns
+    -------
+    image : ndarray, shape (H, W, C), uint8
+        :func:`working_image` of the frame.
+    color : bool
+        :func:`is_color_frame`.
+    pos_yx : ndarray, shape (2,), float64
+        The box centre (:func:`box_centre`).
+    target_hw : ndarray, shape (2,), float64
+        The box (height, width), px.
+    """
+    frame = guard.start(frame)
+    x, y, w, h = check_box(box, frame.shape[:2])
+    color = is_color_frame(frame)
+    return working_image(frame, color), color, box_centre((x, y, w, h)), np.array([h, w], np.float64)

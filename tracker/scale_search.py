@@ -15,7 +15,7 @@ from scipy import fft as sfft
 
 from .confidence import ramp
 from .features import FeatureExtractor, FeatureLayout
-from .frames import FrameGuard, box_around, box_centre, check_box, is_color_frame, working_image
+from .frames import FrameGuard, box_around, first_frame, working_image
 from .peak import gaussian_label, psrm, round_half_away, signed_frequencies, subcell_peak_scored
 from .result import TrackResult
 from .samples import SearchRegion, WindowedSampler
@@ -89,6 +89,16 @@ class ScaleSearch:
         return ScaleDetection(shift_px=shift, scale=float(new_scale), response=responses[best])
 
 
+def scale_search_checks(p) -> dict[str, bool]:
+    """The validity checks of the parameters every :class:`ScaleSearchTracker` reads (for ``refuse_invalid``)."""
+    return {
+        "newton_iterations": p.newton_iterations >= 0,
+        "number_of_scales": p.number_of_scales >= 1,
+        "scale_step": p.scale_step > 1,
+        "confidence_psr_floor/full": 0 <= p.confidence_psr_floor < p.confidence_psr_full,
+    }
+
+
 class ScaleSearchTracker:
     """The loop BACF and STRCF share: scale search, then one ADMM solve of :class:`PaperSolver` per frame.
 
@@ -143,12 +153,8 @@ class ScaleSearchTracker:
     def initialize(self, frame: np.ndarray, box) -> TrackResult:
         """Start tracking ``box`` (x, y, w, h, 1-based) in ``frame`` (uint8 BGR or gray)."""
         p = self.params
-        frame = self._guard.start(frame)
-        x, y, w, h = check_box(box, frame.shape[:2])
-        self._is_color = is_color_frame(frame)
-        image = working_image(frame, self._is_color)
-        self.pos = box_centre((x, y, w, h))
-        region = self._region(np.array([h, w], np.float64))
+        image, self._is_color, self.pos, target_hw = first_frame(self._guard, frame, box)
+        region = self._region(target_hw)
         self.region = region
         self.scale = self._scale0 = region.scale
         layout, table = self._layout(self._is_color)

@@ -17,7 +17,7 @@ from .cpcf import resolve_cn_table
 from .features import FeatureLayout
 from .params import refuse_invalid
 from .samples import SearchRegion, region_by_pixels
-from .scale_search import ScaleSearchTracker
+from .scale_search import ScaleSearchTracker, scale_search_checks
 from .solver import SolverSetup, box_window, make_setup
 
 
@@ -57,10 +57,7 @@ class STRCFParams:
             "temporal_weight": self.temporal_weight >= 0,
             "admm_iterations": self.admm_iterations >= 1,
             "penalty_init/scale_step/max": self.penalty_init > 0 and self.penalty_scale_step > 0 and self.penalty_max > 0,
-            "newton_iterations": self.newton_iterations >= 0,
-            "number_of_scales": self.number_of_scales >= 1,
-            "scale_step": self.scale_step > 1,
-            "confidence_psr_floor/full": 0 <= self.confidence_psr_floor < self.confidence_psr_full,
+            **scale_search_checks(self),
         })
 
     def with_(self, **changes) -> "STRCFParams":

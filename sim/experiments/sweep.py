@@ -654,8 +654,10 @@ COVARIATES = (("track_losses", "closed_loop", "track_losses"), ("lost_seconds", 
 def flat_row(sweep: Sweep, rec: dict) -> dict:
     """One ``results.csv`` row: the statistics' values of a run (over its planned frames) and its covariates.
 
-    ``time_to_first_loss_s`` is the first loss, or the crash when none came
-    first; empty when neither happened (the run's end censors it).
+    ``time_to_first_loss_s`` is the value the statistics use
+    (:func:`stats.planned_value`): the first loss, else the crash time, else
+    the run's length (a run never lost; the Kaplan-Meier curves censor it
+    there). Empty for an error only.
     """
     kind = rec.get("outcome") or stats.outcome(rec)
     s = rec.get("summary") or {}
@@ -664,11 +666,9 @@ def flat_row(sweep: Sweep, rec: dict) -> dict:
     for k in sweep.swept:
         row[k] = rec["params"].get(k, "")
     has = kind != stats.ERROR
-    for metric in ("in_frame_ratio", "auc", "precision"):
+    for metric in ("in_frame_ratio", "auc", "precision", "time_to_first_loss_s"):
         v = stats.planned_value(rec, metric) if has else math.nan
         row[metric] = v if math.isfinite(v) else None
-    surv = stats.survival_time(rec)
-    row["time_to_first_loss_s"] = surv[0] if surv is not None and surv[1] else None
     for column, section, key in COVARIATES:
         row[column] = (s.get(section) or {}).get(key)
     row["ok"] = rec.get("ok", False)

@@ -239,6 +239,28 @@ def test_a_crash_counts_over_its_planned_frames_with_iou_0_and_infinite_centre_e
         stats.planned_value(done, "fps")
 
 
+def test_results_csv_writes_the_values_the_statistics_use():
+    """Each results.csv metric is stats.planned_value's; a run never lost has its length as time to first loss."""
+    from sim.experiments.sweep import Sweep, flat_row
+
+    sw = Sweep(name="s", base_scene="x", trackers=("a",), baseline="a", seeds=(1, 2, 3, 4), duration_s=10.0,
+               swept=("p",), param_sets=((("p", 0.0),),))
+    never_lost = _run("a", 1, in_frame=0.9)
+    lost = _run("a", 2, loss=4.0)
+    crashed = _run("a", 3, frames=90, scored=80, error="SimulationDiverged: crash at t=3.000")
+    failed = _run("a", 4, summary=False, error="RuntimeError: a bug")
+    rows = {}
+    for i, rec in enumerate((never_lost, lost, crashed, failed)):
+        rows[rec["seed"]] = flat_row(sw, {**rec, "run_id": f"r{i}"})
+    assert rows[1]["time_to_first_loss_s"] == 10.0  # was empty: the statistics count the run's length
+    assert rows[2]["time_to_first_loss_s"] == 4.0 and rows[3]["time_to_first_loss_s"] == pytest.approx(3.0)
+    for seed, rec in ((1, never_lost), (2, lost), (3, crashed)):
+        assert [rows[seed][m] for m in stats.PLANNED_METRICS] == [stats.planned_value(rec, m)
+                                                                  for m in stats.PLANNED_METRICS], seed
+    assert rows[3]["outcome"] == stats.CRASHED and rows[3]["auc"] == pytest.approx(0.8 * 80 / (80 + 210))
+    assert rows[4]["outcome"] == stats.ERROR and all(rows[4][m] is None for m in stats.PLANNED_METRICS)
+
+
 def test_a_crash_is_an_event_at_its_time_in_the_survival_curves():
     runs = [_run("a", 1, frames=60, error="SimulationDiverged: crash at t=2.000"),  # crash, no loss: event at 2 s
             _run("a", 2, loss=4.0),  # lost at 4 s

@@ -38,6 +38,7 @@ from ..sensors.camera import Intrinsics, check_gl, intrinsics_of
 from ..sensors.capture import Capture
 from ..sensors.truth import GroundTruth
 from ..world import SimulationDiverged, World
+from ..world.spec import offscreen_size
 from .action import ActionScale
 from .reward import RewardTerms, RewardWeights, reference_size_px, tracking_reward
 
@@ -55,6 +56,25 @@ def build_tracker(spec: str | None, cn_table="auto") -> InlineTracker | Oracle |
     from tracker.specs import build
 
     return InlineTracker(build(spec, cn_table=cn_table), spec=spec)
+
+
+def _checked_action(action) -> np.ndarray:
+    """``action`` as float64 (6,) clipped to [-1, 1]; ValueError (one line) unless it is shape (6,), real and finite.
+
+    A (2, 3) or (1, 6) array is refused rather than flattened, and a complex
+    one rather than losing its imaginary part.
+    """
+    try:
+        a = np.asarray(action)
+    except (TypeError, ValueError):
+        a = None
+    if a is None or a.shape != (6,) or a.dtype.kind not in "iuf":
+        got = "an unreadable value" if a is None else f"shape {a.shape}, dtype {a.dtype}"
+        raise ValueError(f"action must be 6 finite numbers (shape (6,), real): got {got}")
+    a = a.astype(np.float64)
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"action must be 6 finite numbers (shape (6,), real): got {np.array2string(a, separator=', ')}")
+    return np.clip(a, -1.0, 1.0)
 
 
 def _finite_or_none(values: dict) -> dict:
@@ -75,7 +95,8 @@ class ActiveTrackingEnv(gymnasium.Env):
     obs_size : (int, int)
         Width, height of the observed image, px; it is rendered at this size
         (same vertical field of view as the scene's camera) with the scene's
-        degradations.
+        degradations. At most the scene camera's width and height (the
+        model's off-screen buffer).
     tracker : str, optional
         A tracker registry name or ``"oracle"``: it runs on the full-resolution
         frame and its result becomes the ``track`` observation, ``latency_frames``
@@ -108,7 +129,8 @@ class ActiveTrackingEnv(gymnasium.Env):
 
     Action: float32 (6,) in [-1, 1], in the order of
     :data:`sim.envs.action.ACTION_NAMES` (scaled by :class:`ActionScale`);
-    values outside are clipped.
+    values outside are clipped; another shape, a complex or a non-finite
+    value is refused (``ValueError``).
 
     ``reset(seed=s)`` builds the scene with seed ``s``, the world
     ``uavtrack run --seed s`` flies; without a seed the first episode uses
@@ -139,6 +161,10 @@ class ActiveTrackingEnv(gymnasium.Env):
                 or not all(1 <= v <= MAX_RESOLUTION_PX for v in obs_size)):
             raise ValueError(f"obs_size must be (width, height) in [1, {MAX_RESOLUTION_PX}] px, got {obs_size!r}")
         width, height = (int(v) for v in obs_size)
+        buffer_w, buffer_h = offscreen_size(self.base_cfg)
+        if width > buffer_w or height > buffer_h:  # refused here, not at the first reset's GL check
+            raise ValueError(f"obs_size {width}x{height} exceeds the scene's off-screen buffer {buffer_w}x{buffer_h} "
+                             "(its camera.width x camera.height): ask for a smaller obs_size or a larger camera")
         if tracker is not None:
             from tracker.specs import TrackerSpecError, resolve
 
@@ -245,10 +271,7 @@ class ActiveTrackingEnv(gymnasium.Env):
     def step(self, action):
         if self._done:
             raise RuntimeError("the episode is over (or never started): call reset() first")
-        a = np.asarray(action, dtype=np.float64).reshape(-1)
-        if a.shape != (6,) or not np.all(np.isfinite(a)):
-            raise ValueError(f"action must be 6 finite numbers, got {action!r}")
-        a = np.clip(a, -1.0, 1.0)
+        a = _checked_action(action)
         rates, velocity, yaw_rate = self.action_scale.to_command(a)
         self._steps += 1
         try:

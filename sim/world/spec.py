@@ -189,6 +189,11 @@ def _shadow_outlines(spec: mujoco.MjSpec, comp: Composition, shape: str, points:
     comp.shadow_meshes[shape] = names
 
 
+def offscreen_size(cfg: SceneConfig) -> tuple[int, int]:
+    """Width, height of the model's off-screen render buffer, px: the scene camera's frame; every render must fit it."""
+    return cfg.camera.width, cfg.camera.height
+
+
 def build(cfg: SceneConfig, town: Town, rng: np.random.Generator, tex_rng: np.random.Generator,
           target_car_style: int = 0) -> tuple[mujoco.MjSpec, Composition]:
     """The scene's :class:`mujoco.MjSpec` (not compiled) and its :class:`Composition`.
@@ -208,8 +213,7 @@ def build(cfg: SceneConfig, town: Town, rng: np.random.Generator, tex_rng: np.ra
     spec.stat.extent = 100.0
     spec.stat.center = [0, 0, 0]
     vis = spec.visual
-    vis.global_.offwidth = cfg.camera.width
-    vis.global_.offheight = cfg.camera.height
+    vis.global_.offwidth, vis.global_.offheight = offscreen_size(cfg)
     vis.quality.shadowsize = env.shadow_map_px
     vis.quality.offsamples = 0
     vis.map.znear = 0.0005

@@ -76,8 +76,26 @@ def test_bad_arguments_are_refused():
     env.reset(seed=1)
     with pytest.raises(ValueError, match="6 finite numbers"):
         env.step(np.zeros(5))
+    # refused at the call, with one line naming what is wrong, not flattened or cast
+    for action, what in ((np.zeros((2, 3)), r"shape \(2, 3\)"), (np.zeros((1, 6)), r"shape \(1, 6\)"),
+                         (np.zeros(6, complex), "complex128"), ([0, 0, 0, 0, 0, "1"], "<U"),
+                         ([0.0] * 5 + [math.nan], "nan"), (np.full(6, np.inf, np.float32), "inf")):
+        with pytest.raises(ValueError, match=what) as caught:
+            env.step(action)
+        assert "\n" not in str(caught.value) and "6 finite numbers" in str(caught.value)
+    _, _, term, trunc, info = env.step(np.array([0, 0, 0, 0, 0, 1]))  # integers are real numbers
+    assert not (term or trunc) and info["frame"] == 1  # the refused actions flew nothing
     with pytest.raises(ValueError, match="seed"):
         env.reset(seed=-1)
+    env.close()
+    # an observation larger than the off-screen buffer (the 160x120 camera) is refused when the env is made
+    for size in ((200, 120), (160, 121)):
+        with pytest.raises(ValueError, match=f"obs_size {size[0]}x{size[1]} exceeds the scene's off-screen buffer "
+                                             "160x120"):
+            _env(obs_size=size)
+    env = _env(obs_size=(160, 120))  # as large as the buffer: fits
+    obs, _ = env.reset(seed=1)
+    assert obs["image"].shape == (120, 160, 3)
     env.close()
 
 
@@ -123,6 +141,70 @@ def test_reset_seed_builds_the_world_uavtrack_run_flies(tmp_path):
     assert info["seed"] == 11
     # the frames.csv figures, under its names (wall times aside)
     assert set(CSV_COLUMNS) - set(WALL_TIME_COLUMNS) <= set(info)
+    env.close()
+
+
+# ------------------------------------------------------------------ how an episode ends
+@pytest.mark.rendering
+def test_truncation_at_max_steps_and_at_the_scene_duration():
+    env = _env(max_steps=3)
+    env.reset(seed=1)
+    ends = [env.step(ZERO)[2:4] for _ in range(3)]
+    assert ends == [(False, False), (False, False), (False, True)]  # (terminated, truncated)
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(ZERO)
+    env.close()
+    env = _env(overrides={"duration_s": 0.2})  # 6 frames: frame 0 at reset, then 5 steps
+    env.reset(seed=1)
+    ends = [env.step(ZERO)[2:4] for _ in range(5)]
+    assert ends == [(False, False)] * 4 + [(False, True)]
+    env.close()
+
+
+@pytest.mark.rendering
+def test_termination_once_the_target_is_out_of_view_for_lost_after_s():
+    lost_after_s = 0.2  # 6 frames at 30 Hz
+    env = _env(overrides={"duration_s": 4.0}, lost_after_s=lost_after_s)
+    env.reset(seed=1)
+    pan_away = np.array([1, 0, 0, 0, 0, 0], np.float32)  # the gimbal pans at full rate: the target leaves the image
+    infos, rewards, term = [], [], False
+    while not term:
+        _, r, term, trunc, info = env.step(pan_away)
+        assert not trunc, "the episode ran to its end without the target leaving the view"
+        infos.append(info)
+        rewards.append(r)
+    n = math.ceil(lost_after_s * 30)
+    assert len(infos) > n and info["out_of_view_s"] == pytest.approx(n / 30)
+    assert [i["truth"]["in_frame"] for i in infos[-n - 1:]] == [True] + [False] * n  # n frames out, the last n
+    assert all(i["out_of_view_s"] < lost_after_s - 1e-9 for i in infos[:-1])  # not a frame earlier
+    assert info["crash"] is None and rewards[-1] == -RewardWeights().out_of_view - (
+        RewardWeights().action_rate * info["reward_terms"]["action_rate"])
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(ZERO)
+    env.close()
+
+
+@pytest.mark.rendering
+def test_a_crash_ends_the_episode_with_its_reason_and_the_crash_penalty():
+    env = _env(overrides={"duration_s": 4.0}, lost_after_s=1e9)  # never end on loss: only the crash ends it
+    obs, _ = env.reset(seed=1)
+    env._command.mixer.mix = lambda thrust, torque: np.zeros(4)  # motors off: it falls from 12 m
+    steps, term, trunc = 0, False, False
+    while not (term or trunc):
+        last_obs = obs
+        obs, r, term, trunc, info = env.step(ZERO)
+        steps += 1
+        if not term:
+            assert info["crash"] is None
+    assert term and not trunc, "the episode ended without a crash"
+    assert info["crash"].startswith("crash into the ground at t=") and 30 < steps < 90  # about 1.6 s of free fall
+    assert r == -RewardWeights().crash and info["reward_terms"] is None
+    # the world is no longer valid: the observation is the last frame's, as is the info (but the reason)
+    assert all(np.array_equal(obs[key], last_obs[key]) for key in obs) and info["frame"] == steps - 1
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(ZERO)
+    env.reset(seed=1)  # a new episode flies again
+    assert env.step(ZERO)[4]["crash"] is None
     env.close()
 
 

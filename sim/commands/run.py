@@ -44,6 +44,9 @@ def register(subparsers) -> None:
     run.add_argument("--bind", metavar="ADDRESS", default=None,
                      help="with --serve-web: the address to listen on (default 127.0.0.1; 0.0.0.0 for every interface)")
     add_image_codec_option(run)
+    run.add_argument("--log-every-frame", action="store_true",
+                     help="the rerun log waits for its encoder instead of leaving out (and counting) the frames it "
+                          "is behind on; the run may then slow down")
     run.add_argument("--cn-table", help=CN_TABLE_HELP)
     run.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -66,6 +69,8 @@ def _check_run_arguments(args: argparse.Namespace) -> None:
                            f"got {args.onboard_speed}")
     if args.rrd and args.no_rrd:
         raise CLIError("--rrd and --no-rrd contradict each other")
+    if args.log_every_frame and args.no_rrd and not (args.spawn or args.connect or args.serve_web):
+        raise CLIError("--log-every-frame only applies with a rerun log (--no-rrd writes none)")
     if args.bind is not None:
         from sim.web_viewer import WebViewerError, check_bind
 
@@ -160,8 +165,9 @@ def _fly_observed(args, cfg, out: Path, loop, rrd: Path | None, connect: str | N
     if rrd is not None or args.spawn or connect:
         from sim.rerun.loop_logger import RerunLogger, RerunLogOptions, RerunSinks, VideoOptions
 
+        never_drop = {"max_wait_frames": math.inf} if args.log_every_frame else {}  # else the default drop policy
         logger = loop.observer = RerunLogger(loop, RerunSinks(rrd_path=rrd, spawn=args.spawn, connect_url=connect),
-                                             RerunLogOptions(video=VideoOptions(codec=args.image_codec)))
+                                             RerunLogOptions(video=VideoOptions(codec=args.image_codec, **never_drop)))
     duration = args.duration if args.duration is not None else cfg.duration_s
     n_frames = int(round(duration * cfg.rates.camera_hz))
     done = 0

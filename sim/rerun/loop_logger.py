@@ -311,13 +311,17 @@ class RerunLogger:
         return self._encoder.cpu_s
 
     def report(self) -> dict:
-        """What the log holds, for the run's summary: path, codec (and why it fell back), frames logged and dropped."""
+        """What the log holds, for the run's summary: path, codec (and why it fell back), frames logged and dropped.
+
+        ``waits_for_encoder``: the loop waited for the encoder rather than drop
+        a frame (``max_wait_frames`` infinite), so none was dropped.
+        """
         enc = self._encoder
         path = self._sinks.rrd_path
         return {"path": str(path) if path is not None else None, "image_codec": enc.codec,
                 "requested_codec": self.opts.video.codec, "codec_fallback": self.fallback,
                 "frames": self._frames_seen, "frames_logged": enc.frames_logged, "frames_dropped": enc.frames_dropped,
-                "maps_dropped": enc.maps_dropped,
+                "maps_dropped": enc.maps_dropped, "waits_for_encoder": not math.isfinite(self.opts.video.max_wait_frames),
                 "bytes": self._recording.file.bytes_written if self._recording.file is not None else None,
                 "error": _describe(self._failure)}
 

@@ -110,6 +110,7 @@ def test_bad_scene_files_are_one_line(tmp_path, capfd, no_simulation, payload, w
     (["--realtime", "--onboard-speed", "-2"], "--onboard-speed must be in (0, 100]"),
     (["--onboard-speed", "2"], "--onboard-speed only applies with --realtime"),
     (["--rrd", "x.rrd", "--no-rrd"], "--rrd and --no-rrd contradict each other"),
+    (["--no-rrd", "--log-every-frame"], "--log-every-frame only applies with a rerun log"),
     (["--duration", "0.01"], "--duration 0.01 s is shorter than one frame (0.03333 s at camera_hz 30)"),
     (["--bind", "0.0.0.0"], "--bind only applies with --serve-web"),
     (["--serve-web", "--bind", "localhost"], "--bind 'localhost': expected an IP address"),

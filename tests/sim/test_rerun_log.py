@@ -77,8 +77,10 @@ def blueprint_views(path):
 @pytest.fixture(scope="module")
 def logged_run(tmp_path_factory, cn_table_path):
     out = tmp_path_factory.mktemp("run")
+    # --log-every-frame: the loop waits for the encoder, so the log must hold every frame (no drop on a busy machine)
     res = subprocess.run([sys.executable, "-m", "sim.cli", "run", "chase_car", "--duration", "3", "--out", str(out),
-                          "--quiet", "--cn-table", str(cn_table_path)], capture_output=True, text=True, timeout=600)
+                          "--quiet", "--cn-table", str(cn_table_path), "--log-every-frame"],
+                         capture_output=True, text=True, timeout=600)
     assert res.returncode == 0, res.stderr
     return out
 
@@ -111,7 +113,8 @@ def test_the_summary_says_what_the_log_holds(logged_run):
     summary = json.loads((logged_run / "summary.json").read_text())
     log = summary["rerun_log"]
     assert log["image_codec"] == log["requested_codec"] == "av1" and log["codec_fallback"] is None
-    assert log["frames"] == summary["frames"] == log["frames_logged"] + log["frames_dropped"]
+    assert log["frames"] == summary["frames"] == log["frames_logged"] and log["waits_for_encoder"] is True
+    assert log["frames_dropped"] == 0 and log["maps_dropped"] == 0
     assert log["bytes"] == (logged_run / "run.rrd").stat().st_size and log["error"] is None
     _, statics, _ = read_rrd(logged_run / "run.rrd")
     assert IMAGE in statics  # the VideoStream's codec, logged once
@@ -122,15 +125,13 @@ def test_one_image_per_frame_and_boxes_on_every_frame(logged_run):
     frames, _, _ = read_rrd(rrd)
     summary = json.loads((logged_run / "summary.json").read_text())
     n = summary["frames"]
-    dropped = summary["rerun_log"]["frames_dropped"]
-    assert dropped <= n // 10  # the encoder keeps up with a rendering loop (it may drop a few on a loaded machine)
-    assert len(frames[IMAGE]) == n - dropped and set(frames[IMAGE]) <= set(range(n))
+    assert n == 90 and summary["rerun_log"]["frames_dropped"] == 0  # 3 s at 30 Hz; the loop waited for the encoder
+    assert frames[IMAGE] == list(range(n))  # each frame once, at its own frame time
     assert frames[f"{IMAGE}/truth"] == list(range(n))  # the target is always in view here
     assert frames[f"{IMAGE}/track"] == list(range(n))  # no track loss in this run
-    # maps thinned to every MAP_EVERY frames from the first response (none on the init frame)
+    # maps thinned to every MAP_EVERY frames from the first response (none on the init frame), none left out
     every = RerunLogOptions().map_every
-    assert set(frames["/tracker/response"]) <= set(range(1, n, every))  # left out only while the encoder is behind
-    assert len(frames["/tracker/response"]) >= len(range(1, n, every)) - dropped
+    assert frames["/tracker/response"] == list(range(1, n, every))
     # one box per frame, in image pixels: the logged centre is the 1-based truth box's centre, 0-based
     truth_csv = np.genfromtxt(logged_run / "frames.csv", delimiter=",", names=True)
     centres = read_column(rrd, f"{IMAGE}/truth", "centers")
@@ -151,9 +152,12 @@ def test_trails_log_one_new_segment_at_a_time(logged_run):
     assert all(np.allclose(a[1], b[0]) for a, b in zip(ends, ends[1:]))  # consecutive segments join
 
 
-def test_sigterm_leaves_readable_rrd_up_to_the_kill(tmp_path, cn_table_path):
+@pytest.mark.parametrize("codec", [None, "h264"])  # None: the default (AV1)
+def test_sigterm_leaves_readable_rrd_up_to_the_kill(tmp_path, cn_table_path, codec):
+    from sim.rerun.video_reader import read_logged_frames
+
     child = Child("run", "chase_car", "--duration", "60", "--out", str(tmp_path), "--cn-table", str(cn_table_path),
-                  "--image-codec", "h264")
+                  *(("--image-codec", codec) if codec else ()))
     seen = child.wait_for_frames(20)
     child.proc.send_signal(signal.SIGTERM)
     code, _, err = child.finish()
@@ -162,8 +166,11 @@ def test_sigterm_leaves_readable_rrd_up_to_the_kill(tmp_path, cn_table_path):
     frames, _, _ = read_rrd(tmp_path / "run.rrd")
     assert seen <= summary["frames"] < 1800
     log = summary["rerun_log"]
-    assert log["image_codec"] == "h264"  # as --image-codec asked
+    assert log["image_codec"] == log["requested_codec"] == (codec or "av1") and log["codec_fallback"] is None
     assert len(frames[IMAGE]) == log["frames_logged"] == summary["frames"] - log["frames_dropped"]
+    # the video encoder was flushed at the stop: every logged sample decodes, up to the last frame logged
+    decoded = read_logged_frames(tmp_path / "run.rrd")
+    assert sorted(decoded) == frames[IMAGE] and max(decoded) <= summary["frames"] - 1
 
 
 def test_sigkill_loses_at_most_a_block_or_two(tmp_path, cn_table_path):

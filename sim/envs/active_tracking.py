@@ -73,7 +73,8 @@ def _checked_action(action) -> np.ndarray:
         raise ValueError(f"action must be 6 finite numbers (shape (6,), real): got {got}")
     a = a.astype(np.float64)
     if not np.all(np.isfinite(a)):
-        raise ValueError(f"action must be 6 finite numbers (shape (6,), real): got {np.array2string(a, separator=', ')}")
+        values = np.array2string(a, separator=", ")
+        raise ValueError(f"action must be 6 finite numbers (shape (6,), real): got {values}")
     return np.clip(a, -1.0, 1.0)
 
 

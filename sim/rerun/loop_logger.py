@@ -321,7 +321,8 @@ class RerunLogger:
         return {"path": str(path) if path is not None else None, "image_codec": enc.codec,
                 "requested_codec": self.opts.video.codec, "codec_fallback": self.fallback,
                 "frames": self._frames_seen, "frames_logged": enc.frames_logged, "frames_dropped": enc.frames_dropped,
-                "maps_dropped": enc.maps_dropped, "waits_for_encoder": not math.isfinite(self.opts.video.max_wait_frames),
+                "maps_dropped": enc.maps_dropped,
+                "waits_for_encoder": not math.isfinite(self.opts.video.max_wait_frames),
                 "bytes": self._recording.file.bytes_written if self._recording.file is not None else None,
                 "error": _describe(self._failure)}
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from .cpcf import CPCFTracker
 from .errors import TrackerUnavailableError
+from .appearance import AppearanceConfidence
 from .nanotrack import FETCH_COMMAND, NanoTracker, find_weights, nanotrack_available
 from .opencv_peers import OPENCV_TRACKERS, OpenCVTracker, opencv_available
 from .params import CPCFParams, srdcf_params
@@ -26,6 +27,9 @@ CPCF_FAMILY = {
 
 NANOTRACK = "nanotrack"
 
+# found/lost trackers whose box can leave the target while they say found: wrapped in an appearance check
+APPEARANCE_CHECKED = ("mil",)
+
 TRACKER_NAMES = tuple(CPCF_FAMILY) + (NANOTRACK,) + tuple(OPENCV_TRACKERS)
 
 DESCRIPTIONS = {
@@ -36,7 +40,7 @@ DESCRIPTIONS = {
     "nanotrack": "NanoTrack v2 Siamese tracker (OpenCV DNN)",
     "csrt": "OpenCV CSRT (discriminative correlation filter with channel reliability)",
     "kcf": "OpenCV KCF (kernelized correlation filter)",
-    "mil": "OpenCV MIL (multiple-instance learning; not repeatable)",
+    "mil": "OpenCV MIL (multiple-instance learning; not repeatable), confidence from an appearance check",
 }
 
 
@@ -104,6 +108,9 @@ def create_tracker(name: str, params: CPCFParams | None = None, cn_table="auto")
         raise TrackerUnavailableError(f"{name!r} takes no CPCFParams")
     if name == NANOTRACK:
         return NanoTracker()
+    if name in APPEARANCE_CHECKED:
+        # MIL says found on the background too: its confidence comes from the box's appearance (tracker.appearance)
+        return AppearanceConfidence(OpenCVTracker(name))
     if name in OPENCV_TRACKERS:
         return OpenCVTracker(name)
     raise TrackerUnavailableError(f"unknown tracker {name!r}; built-in: {', '.join(TRACKER_NAMES)}")

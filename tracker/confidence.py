@@ -15,7 +15,9 @@ interface decide it:
 ``confidence_is_evidence: bool`` (default True)
     Whether a high confidence is evidence that the box is on the target.
     Trackers that only report found or lost set it to False: OpenCV's MIL says
-    found on every frame, on the car or on a wall. The loss policy then asks
+    found on every frame, on the car or on a wall (the built-in ``mil`` is
+    wrapped in an appearance check that gives its found flag a confidence,
+    and keeps it False: :mod:`tracker.appearance`). The loss policy then asks
     more of such a tracker before it believes a recovery
     (``flight.loss.recover_after_found_only_s``, and the size and motion checks
     of :class:`controllers.flight_stack.FlightStack`).
@@ -28,7 +30,10 @@ tracker                                confidence                               
 CPCF family (cpcf*, srdcf)             PSRM, linear from ``CPCFParams.confidence_``  yes
                                        ``psrm_floor`` (2) to ``_full`` (10)
 nanotrack                              Siamese score, linear from 0.90 to 0.99       yes
-OpenCV peers (mil, csrt, kcf)          found 1, lost 0                               no
+OpenCV peers (csrt, kcf)               found 1, lost 0                               no
+mil (OpenCV's, in                      found, and then the box's appearance (colour  no
+``tracker.appearance``)                and template similarity to the first frame),
+                                       linear from 0.25 to 0.6
 oracle                                 1 while the target projects, else 0           yes (it is the truth)
 =====================================  ============================================  =====================
 """

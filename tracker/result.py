@@ -21,7 +21,9 @@ class TrackResult:
         PSRM for CPCF/SRDCF (on target typically 13-35 on UAV123@10fps);
         NanoTrack's raw tracking score in [0, 1] (about 0.99 on target);
         50 (CPCF's PSRM clamp) or 0 for OpenCV trackers that only report
-        found / lost (MIL, CSRT, KCF). Callers map these scales onto one.
+        found / lost (CSRT, KCF); for the built-in MIL, the appearance
+        similarity of its box in [0, 1] when found, else 0
+        (:mod:`tracker.appearance`). Callers map these scales onto one.
     response : ndarray, shape (Hc, Wc), float32, or None
         Detection response at feature resolution, fftshifted so that zero
         displacement is at the centre. None on the first frame and for

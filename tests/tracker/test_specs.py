@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 
 from tracker import Tracker, TrackerSpecError, build_tracker, resolve_tracker
+from tracker.appearance import AppearanceConfidence
 from tracker.opencv_peers import OpenCVTracker
 from tracker.params import CPCFParams
 
@@ -18,7 +19,8 @@ def test_a_builtin_name_resolves_to_the_registry_and_builds():
     source = resolve_tracker("mil")
     assert (source.kind, source.origin, source.slug) == ("built-in", "tracker.registry", "mil")
     tracker = build_tracker("mil")
-    assert isinstance(tracker, OpenCVTracker) and isinstance(tracker, Tracker)
+    assert isinstance(tracker, AppearanceConfidence) and isinstance(tracker, Tracker)  # MIL behind its appearance check
+    assert isinstance(tracker.inner, OpenCVTracker)
 
 
 def test_a_module_spec_builds_the_callable_it_names():

@@ -71,7 +71,7 @@ class AppearanceParams:
     learning_rate: float = 0.02  # weight of each confident frame in the adapted model (half-life ~35 frames)
     anchor: float = 0.5  # share of the initial model that never fades: slow drift cannot teach the background
     update_min: float = 0.6  # the model learns only from frames whose similarity is at least this, 0-1
-    # similarity -> confidence: on the target the similarity is 0.6-0.95, off it (background in the box) under 0.25
+    # similarity -> confidence: orbit_viewpoint with mil: 0.76-0.93 on the car (5th-95th pct), at most 0.29 off it
     confidence_floor: float = 0.25  # similarity mapped to confidence 0
     confidence_full: float = 0.6  # similarity mapped to confidence 1
 

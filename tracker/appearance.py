@@ -111,7 +111,6 @@ class _Sampler:
         self.frame = frame if frame.ndim == 3 and frame.shape[2] == 3 else cv2.cvtColor(
             frame.reshape(frame.shape[:2]), cv2.COLOR_GRAY2BGR)
         self.h, self.w = self.frame.shape[:2]
-        self._gray: np.ndarray | None = None
 
     def bins(self, box, scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
         """Bin index (G, G) int and in-image mask (G, G) bool of the grid over ``box`` scaled about its centre."""
@@ -122,7 +121,7 @@ class _Sampler:
         cols = np.floor(x0 + (np.arange(n) + 0.5) * w2 / n).astype(np.int64)
         rows = np.floor(y0 + (np.arange(n) + 0.5) * h2 / n).astype(np.int64)
         valid = ((rows >= 0) & (rows < self.h))[:, None] & ((cols >= 0) & (cols < self.w))[None, :]
-        patch = self.frame[np.clip(rows, 0, self.h - 1)][:, np.clip(cols, 0, self.w - 1)]
+        patch = self.frame[np.ix_(np.clip(rows, 0, self.h - 1), np.clip(cols, 0, self.w - 1))]
         hsv = cv2.cvtColor(np.ascontiguousarray(patch), cv2.COLOR_BGR2HSV).astype(np.int64)  # H 0-179, S, V 0-255
         p = self.p
         hue, sat, val = hsv[..., 0], hsv[..., 1], hsv[..., 2]
@@ -135,15 +134,13 @@ class _Sampler:
 
     def grey(self, box, side: int) -> np.ndarray:
         """(side, side) float32 grey content of ``box`` (area-averaged; outside the image is 0)."""
-        if self._gray is None:
-            self._gray = cv2.cvtColor(self.frame, cv2.COLOR_BGR2GRAY)
         x, y, w, h = box
         x0, y0 = int(math.floor(x - 1)), int(math.floor(y - 1))
         x1, y1 = max(int(math.ceil(x - 1 + w)), x0 + 1), max(int(math.ceil(y - 1 + h)), y0 + 1)
         cx0, cy0, cx1, cy1 = max(x0, 0), max(y0, 0), min(x1, self.w), min(y1, self.h)
         if cx1 <= cx0 or cy1 <= cy0:
             return np.zeros((side, side), np.float32)
-        crop = self._gray[cy0:cy1, cx0:cx1]
+        crop = cv2.cvtColor(np.ascontiguousarray(self.frame[cy0:cy1, cx0:cx1]), cv2.COLOR_BGR2GRAY)  # the crop only
         crop = cv2.copyMakeBorder(crop, cy0 - y0, y1 - cy1, cx0 - x0, x1 - cx1, cv2.BORDER_CONSTANT, value=0)
         return cv2.resize(crop, (side, side), interpolation=cv2.INTER_AREA).astype(np.float32)
 

@@ -1,4 +1,4 @@
-"""The appearance check behind found/lost trackers: it drops when the box leaves the target, not when the light changes."""
+"""The appearance check behind found/lost trackers: it drops when the box leaves the target, not with the light."""
 
 from __future__ import annotations
 

@@ -61,7 +61,11 @@ class AppearanceParams:
     sat_bins: int = 3  # saturation bins above min_saturation
     grey_bins: int = 4  # brightness bins for pixels without a reliable hue (grey, white, black, shadow)
     min_saturation: float = 0.25  # below this saturation (0-1) a pixel's hue is noise: it goes to a brightness bin
-    min_value: float = 0.15  # below this brightness (0-1) too: dark pixels' hue is noise
+    # ... and so do pixels darker than this fraction of the reference brightness: a dark pixel's hue is noise
+    min_value: float = 0.15  # range [0, 1)
+    # the reference brightness: this percentile of HSV V over the box and its ring at initialisation (night: ~35,
+    # day: ~200 of 255); the grey bins split [0, reference] evenly, brighter pixels join the top one
+    value_percentile: float = 95.0  # range (0, 100]
     ring_scale: float = 2.0  # the background ring is this times the box's sides, minus the box; > 1
     likelihood_eps: float = 0.002  # added to p_box + p_ring: a bin seen once in the box is not sure target evidence
     min_contrast: float = 0.1  # the colour cue counts only if the box's mean likelihood beats the ring's by this
@@ -79,7 +83,7 @@ class AppearanceParams:
         checks = {
             "grid": 8 <= self.grid <= 256, "hue_bins": self.hue_bins >= 1, "sat_bins": self.sat_bins >= 1,
             "grey_bins": self.grey_bins >= 1, "min_saturation": 0.0 <= self.min_saturation < 1.0,
-            "min_value": 0.0 <= self.min_value < 1.0, "ring_scale": self.ring_scale > 1.0,
+            "min_value": 0.0 <= self.min_value < 1.0, "value_percentile": 0.0 < self.value_percentile <= 100.0, "ring_scale": self.ring_scale > 1.0,
             "likelihood_eps": self.likelihood_eps > 0.0, "min_contrast": 0.0 <= self.min_contrast < 1.0,
             "template_side": 4 <= self.template_side <= 128, "template_shift": 0 <= self.template_shift,
             "colour_weight": 0.0 <= self.colour_weight <= 1.0, "learning_rate": 0.0 <= self.learning_rate <= 1.0,
@@ -112,8 +116,8 @@ class _Sampler:
             frame.reshape(frame.shape[:2]), cv2.COLOR_GRAY2BGR)
         self.h, self.w = self.frame.shape[:2]
 
-    def bins(self, box, scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
-        """Bin index (G, G) int and in-image mask (G, G) bool of the grid over ``box`` scaled about its centre."""
+    def hsv(self, box, scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+        """HSV (G, G, 3) int (H 0-179, S and V 0-255) and in-image mask (G, G) of the grid over ``box`` scaled."""
         x, y, w, h = box
         n = self.p.grid
         w2, h2 = w * scale, h * scale
@@ -122,14 +126,23 @@ class _Sampler:
         rows = np.floor(y0 + (np.arange(n) + 0.5) * h2 / n).astype(np.int64)
         valid = ((rows >= 0) & (rows < self.h))[:, None] & ((cols >= 0) & (cols < self.w))[None, :]
         patch = self.frame[np.ix_(np.clip(rows, 0, self.h - 1), np.clip(cols, 0, self.w - 1))]
-        hsv = cv2.cvtColor(np.ascontiguousarray(patch), cv2.COLOR_BGR2HSV).astype(np.int64)  # H 0-179, S, V 0-255
+        return cv2.cvtColor(np.ascontiguousarray(patch), cv2.COLOR_BGR2HSV).astype(np.int64), valid
+
+    def bins(self, box, v_ref: float, scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+        """Bin index (G, G) int and in-image mask (G, G) bool of the grid over ``box`` scaled about its centre.
+
+        ``v_ref`` is the scene's reference brightness (HSV V, 0-255): the dark
+        threshold and the grey bins are fractions of it, so a night scene
+        (V 10-40 on the car) keeps its hues.
+        """
+        hsv, valid = self.hsv(box, scale)
         p = self.p
         hue, sat, val = hsv[..., 0], hsv[..., 1], hsv[..., 2]
-        s_min, v_min = p.min_saturation * 255.0, p.min_value * 255.0
-        chroma = (sat >= s_min) & (val >= v_min)
+        s_min = p.min_saturation * 255.0
+        chroma = (sat >= s_min) & (val >= p.min_value * v_ref)
         hue_bin = np.minimum(hue * p.hue_bins // 180, p.hue_bins - 1)
         sat_bin = np.minimum(((sat - s_min) * p.sat_bins / (256.0 - s_min)).astype(np.int64), p.sat_bins - 1)
-        grey_bin = p.hue_bins * p.sat_bins + np.minimum(val * p.grey_bins // 256, p.grey_bins - 1)
+        grey_bin = p.hue_bins * p.sat_bins + np.minimum((val * p.grey_bins / v_ref).astype(np.int64), p.grey_bins - 1)
         return np.where(chroma, hue_bin * p.sat_bins + np.maximum(sat_bin, 0), grey_bin), valid
 
     def grey(self, box, side: int) -> np.ndarray:
@@ -168,12 +181,12 @@ class AppearanceModel:
         return h / total if total > 0 else h
 
     def _box_hist(self, s: _Sampler, box) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        idx, valid = s.bins(box)
+        idx, valid = s.bins(box, self._v_ref)
         weights = self._kernel * valid
         return self._hist(idx, weights), idx, weights
 
     def _ring_hist(self, s: _Sampler, box) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        idx, valid = s.bins(box, self.p.ring_scale)
+        idx, valid = s.bins(box, self._v_ref, self.p.ring_scale)
         weights = (self._ring & valid).astype(np.float64)
         return self._hist(idx, weights), idx, weights
 
@@ -198,6 +211,10 @@ class AppearanceModel:
     def initialize(self, frame: np.ndarray, box) -> None:
         """Learn the target's appearance in ``box`` (1-based x, y, w, h) on ``frame`` (H, W, 3) uint8 BGR."""
         s = _Sampler(self.p, frame)
+        hsv, valid = s.hsv(box, self.p.ring_scale)
+        v = hsv[..., 2][valid]
+        # the brightness of the target and its surroundings; at least 8 (of 255) so that a black frame has bins
+        self._v_ref = max(float(np.percentile(v, self.p.value_percentile)) if v.size else 0.0, 8.0)
         self._fg0, fg_idx, fg_w = self._box_hist(s, box)
         self._bg0, bg_idx, bg_w = self._ring_hist(s, box)
         self._fg, self._bg = self._fg0.copy(), self._bg0.copy()

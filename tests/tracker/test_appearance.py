@@ -83,15 +83,19 @@ def _fly(tracker, frames, init_box):
     return results, np.array([confidence_of(tracker, r.score) for r in results])
 
 
-def test_on_the_target_the_confidence_stays_high():
+@pytest.mark.parametrize("light", [1.0, 0.15])
+def test_on_the_target_the_confidence_stays_high(light):
     frames, truth = _sequence()
+    frames = [cv2.convertScaleAbs(f, alpha=light) for f in frames]
     results, conf = _fly(_wrapped(truth[1:]), frames, truth[0])
     assert conf.min() >= LOSS.recover_confidence  # strong enough to count as recovery evidence too
     assert all(r.box == tuple(b) for r, b in zip(results, truth[1:]))  # the inner tracker's boxes, unchanged
 
 
-def test_a_box_sliding_off_the_target_loses_confidence_within_a_few_frames_while_the_inner_tracker_says_found():
+@pytest.mark.parametrize("light", [1.0, 0.15])  # day, and a night scene as dark as night_low_light (car V ~30)
+def test_a_box_sliding_off_the_target_loses_confidence_within_a_few_frames_while_the_inner_tracker_says_found(light):
     frames, truth = _sequence(n=50)
+    frames = [cv2.convertScaleAbs(f, alpha=light) for f in frames]
     boxes = truth[1:].copy()
     # from frame 10 the box slides off sideways onto the road and grass, 4 px a frame, while the car drives on
     slide = np.clip(np.arange(1, len(frames)) - 10, 0, None) * 4.0

@@ -12,7 +12,9 @@ Two cues, combined linearly (:class:`AppearanceParams`):
 
 colour
     A hue-saturation histogram of the box (pixels too grey or too dark for a
-    hue go to a few brightness bins), weighted towards the box centre, and
+    hue go to a few brightness bins; "dark" and those bins are relative to
+    the scene's brightness at initialisation, so a night scene keeps its
+    hues), weighted towards the box centre, and
     one of the ring around it. Each bin's *target likelihood* is
     ``p_box / (p_box + p_ring)``; a box's colour score is the weighted mean
     likelihood of its pixels, placed between the ring's (0) and the initial
@@ -22,7 +24,10 @@ template
     The box's grey content at a fixed size against a template of it, by
     normalised cross-correlation (the best over a few pixels of shift, as
     the inner box need not sit where the template was cut). It is
-    invariant to brightness and contrast.
+    invariant to brightness and contrast, not to the target turning in the
+    image, which is why it has the smaller weight; when the target's colours
+    do not stand out from its ring (contrast below ``min_contrast``) it is
+    the only cue.
 
 The model adapts slowly, only on confident frames, and is anchored to the
 initial appearance (half of it is always the first frame's), so a box that
@@ -75,7 +80,8 @@ class AppearanceParams:
     learning_rate: float = 0.02  # weight of each confident frame in the adapted model (half-life ~35 frames)
     anchor: float = 0.5  # share of the initial model that never fades: slow drift cannot teach the background
     update_min: float = 0.6  # the model learns only from frames whose similarity is at least this, 0-1
-    # similarity -> confidence: orbit_viewpoint with mil: 0.76-0.93 on the car (5th-95th pct), at most 0.29 off it
+    # similarity -> confidence: with mil's boxes on orbit_viewpoint 0.76-0.93 on the car (5th-95th pct), at most
+    # 0.29 off it; on night_low_light 0.71 and up on the car (5th pct)
     confidence_floor: float = 0.25  # similarity mapped to confidence 0
     confidence_full: float = 0.6  # similarity mapped to confidence 1
 
@@ -83,7 +89,8 @@ class AppearanceParams:
         checks = {
             "grid": 8 <= self.grid <= 256, "hue_bins": self.hue_bins >= 1, "sat_bins": self.sat_bins >= 1,
             "grey_bins": self.grey_bins >= 1, "min_saturation": 0.0 <= self.min_saturation < 1.0,
-            "min_value": 0.0 <= self.min_value < 1.0, "value_percentile": 0.0 < self.value_percentile <= 100.0, "ring_scale": self.ring_scale > 1.0,
+            "min_value": 0.0 <= self.min_value < 1.0, "value_percentile": 0.0 < self.value_percentile <= 100.0,
+            "ring_scale": self.ring_scale > 1.0,
             "likelihood_eps": self.likelihood_eps > 0.0, "min_contrast": 0.0 <= self.min_contrast < 1.0,
             "template_side": 4 <= self.template_side <= 128, "template_shift": 0 <= self.template_shift,
             "colour_weight": 0.0 <= self.colour_weight <= 1.0, "learning_rate": 0.0 <= self.learning_rate <= 1.0,

@@ -12,7 +12,7 @@ from .color_names import CN_TABLE_ENV, FETCH_COMMAND, auto_cn_table, check_cn_ta
 from .errors import AssetWarning
 from .confidence import ramp
 from .features import FeatureExtractor, FeatureLayout
-from .frames import FrameGuard, check_box
+from .frames import FrameGuard, box_centre, centred_box, check_box
 from .params import CPCFParams
 from .patches import extract_patch
 from .peak import (centred_response, psrm, round_half_away, shifted_response, signed_frequencies,
@@ -97,7 +97,7 @@ class CPCFTracker:
         self._is_color = frame.ndim == 3 and frame.shape[2] == 3 and not np.array_equal(frame[..., 2], frame[..., 1])
         image = self._to_working(frame)
 
-        self.pos = np.array([y + (h - 1) / 2.0, x + (w - 1) / 2.0])
+        self.pos = box_centre(x, y, w, h)
         target_hw = np.array([h, w], np.float64)
         search_area = float(np.prod(target_hw * p.search_area_scale))
         if search_area > p.max_image_sample_size:
@@ -222,8 +222,7 @@ class CPCFTracker:
         self._filter = self._solver.solve(self._model_xf, solver_input, h_k)
 
     def _box(self) -> tuple[float, float, float, float]:
-        h, w = self.base_hw * self.scale
-        box = (self.pos[1] - (w - 1) / 2.0, self.pos[0] - (h - 1) / 2.0, w, h)
+        box = centred_box(self.pos, self.base_hw * self.scale)
         if self.params.round_output_box:
             box = tuple(round_half_away(v) for v in box)
         return tuple(float(v) for v in box)

@@ -32,6 +32,17 @@ def check_box(box, frame_hw: tuple[int, int]) -> tuple[float, float, float, floa
     return x, y, w, h
 
 
+def box_centre(x: float, y: float, w: float, h: float) -> np.ndarray:
+    """Centre (row, col) of an (x, y, w, h) box, in the box's pixel convention, shape (2,), float64."""
+    return np.array([y + (h - 1) / 2.0, x + (w - 1) / 2.0])
+
+
+def centred_box(pos_yx, size_hw) -> tuple[float, float, float, float]:
+    """The (x, y, w, h) box of size ``size_hw`` centred on ``pos_yx``, the inverse of :func:`box_centre`."""
+    h, w = (float(v) for v in size_hw)
+    return (float(pos_yx[1]) - (w - 1) / 2.0, float(pos_yx[0]) - (h - 1) / 2.0, w, h)
+
+
 class FrameGuard:
     """Checks every frame of a sequence against the first one.
 

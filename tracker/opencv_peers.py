@@ -19,8 +19,8 @@ CONTRIB_PACKAGE = "opencv-contrib-python-headless"
 
 # name -> (factory attribute names tried in order, package that provides it)
 OPENCV_TRACKERS = {
-    "csrt": (("TrackerCSRT_create", "legacy.TrackerCSRT_create"), CONTRIB_PACKAGE),
-    "kcf": (("TrackerKCF_create", "legacy.TrackerKCF_create"), CONTRIB_PACKAGE),
+    "csrt_opencv": (("TrackerCSRT_create", "legacy.TrackerCSRT_create"), CONTRIB_PACKAGE),
+    "kcf_opencv": (("TrackerKCF_create", "legacy.TrackerKCF_create"), CONTRIB_PACKAGE),
     "mil": (("TrackerMIL_create",), "opencv-python-headless"),
 }
 
@@ -64,7 +64,7 @@ class OpenCVTracker:
 
     Parameters
     ----------
-    name : {"csrt", "kcf", "mil"} or another registry name
+    name : {"csrt_opencv", "kcf_opencv", "mil"} or another registry name
     factory : callable() -> cv2 tracker, optional
         Builds the OpenCV tracker object (``init(image, rect)``,
         ``update(image) -> (ok, rect)``); defaults to the cv2 factory of

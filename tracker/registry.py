@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from .cpcf import CPCFTracker
 from .errors import TrackerUnavailableError
+from .kcf import KCFTracker
 from .nanotrack import FETCH_COMMAND, NanoTracker, find_weights, nanotrack_available
 from .opencv_peers import OPENCV_TRACKERS, OpenCVTracker, opencv_available
 from .params import CPCFParams, srdcf_params
@@ -24,9 +25,14 @@ CPCF_FAMILY = {
     "srdcf": lambda: srdcf_params(CPCFParams(variant=DEFAULT_CPCF_VARIANT)),
 }
 
+# The seed paper's hand-crafted peers, built in: name -> tracker class (``params_class`` names its parameters).
+CF_PEERS = {
+    "kcf": KCFTracker,
+}
+
 NANOTRACK = "nanotrack"
 
-TRACKER_NAMES = tuple(CPCF_FAMILY) + (NANOTRACK,) + tuple(OPENCV_TRACKERS)
+TRACKER_NAMES = tuple(CPCF_FAMILY) + tuple(CF_PEERS) + (NANOTRACK,) + tuple(OPENCV_TRACKERS)
 
 DESCRIPTIONS = {
     "cpcf": f"CPCF ({DEFAULT_CPCF_VARIANT} variant): consistency-pursued correlation filter",
@@ -34,8 +40,9 @@ DESCRIPTIONS = {
     "cpcf_paper": "CPCF as the paper writes it",
     "srdcf": "SRDCF-style baseline: CPCF without the consistency term",
     "nanotrack": "NanoTrack v2 Siamese tracker (OpenCV DNN)",
-    "csrt": "OpenCV CSRT (discriminative correlation filter with channel reliability)",
-    "kcf": "OpenCV KCF (kernelized correlation filter)",
+    "kcf": "KCF (Henriques et al. 2015): kernelized correlation filter, HOG and a Gaussian kernel",
+    "csrt_opencv": "OpenCV CSRT (discriminative correlation filter with channel reliability; contrib build)",
+    "kcf_opencv": "OpenCV KCF (kernelized correlation filter; contrib build)",
     "mil": "OpenCV MIL (multiple-instance learning; not repeatable)",
 }
 
@@ -43,10 +50,10 @@ DESCRIPTIONS = {
 def unavailable_reason(name: str) -> str | None:
     """Why built-in ``name`` cannot be built here (None if it can), without building it.
 
-    NanoTrack needs ``cv2.TrackerNano`` and its weights; CSRT and KCF need
-    OpenCV's contrib build.
+    NanoTrack needs ``cv2.TrackerNano`` and its weights; ``csrt_opencv`` and
+    ``kcf_opencv`` need OpenCV's contrib build.
     """
-    if name in CPCF_FAMILY:
+    if name in CPCF_FAMILY or name in CF_PEERS:
         return None
     if name == NANOTRACK:
         if not nanotrack_available():
@@ -68,7 +75,7 @@ def available_trackers() -> list[str]:
     it is built; :func:`unavailable_reason` checks them too.
     """
     return [n for n in TRACKER_NAMES
-            if n in CPCF_FAMILY or (n == NANOTRACK and nanotrack_available()) or opencv_available(n)]
+            if n in CPCF_FAMILY or n in CF_PEERS or (n == NANOTRACK and nanotrack_available()) or opencv_available(n)]
 
 
 def default_params(name: str) -> CPCFParams:
@@ -85,21 +92,29 @@ def create_tracker(name: str, params: CPCFParams | None = None, cn_table="auto")
     ----------
     name : str
         One of :data:`TRACKER_NAMES`.
-    params : CPCFParams, optional
-        Overrides the defaults of a CPCF-family tracker.
+    params : CPCFParams or a peer's params (e.g. KCFParams), optional
+        Overrides the defaults of a CPCF-family tracker or of a
+        :data:`CF_PEERS` tracker (its own parameter class).
     cn_table : ndarray, path, "auto" or None
         Color Names table for CPCF-family trackers.
 
     Raises
     ------
     TrackerUnavailableError
-        Unknown name, or an OpenCV tracker the installed cv2 lacks (the
+        Unknown name, params for a tracker that takes none, or an OpenCV tracker the installed cv2 lacks (the
         message names the package to install).
     AssetError
         NanoTrack's weights are absent (and not downloadable) or corrupt.
     """
     if name in CPCF_FAMILY:
         return CPCFTracker(params or CPCF_FAMILY[name](), cn_table=cn_table, name=name)
+    if name in CF_PEERS:
+        cls = CF_PEERS[name]
+        if params is None:
+            return cls(name=name)
+        if not isinstance(params, cls.params_class):
+            raise TrackerUnavailableError(f"{name!r} takes {cls.params_class.__name__}, not {type(params).__name__}")
+        return cls(params, name=name)
     if params is not None and (name == NANOTRACK or name in OPENCV_TRACKERS):
         raise TrackerUnavailableError(f"{name!r} takes no CPCFParams")
     if name == NANOTRACK:

@@ -70,7 +70,7 @@ def test_bad_frames_and_boxes_are_refused_before_opencv():
     assert stub.init_args is None
 
 
-@pytest.mark.parametrize("name", ["csrt", "kcf"])
+@pytest.mark.parametrize("name", ["csrt_opencv", "kcf_opencv"])
 def test_contrib_trackers_build_or_name_the_package(name):
     if opencv_available(name):
         tracker = create_tracker(name)

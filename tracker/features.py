@@ -15,6 +15,9 @@ from .fhog import FHOG_CHANNELS, _fhog_into
 # MATLAB rgb2gray weights, as the reference uses them.
 _GRAY_R, _GRAY_G, _GRAY_B = 0.298936021293775, 0.587043074451121, 0.114020904255103
 _CN_CHANNELS = 10
+# DSST's feature (also fDSST's and Staple's): gray, then fHOG's 27 orientation channels; the 4 texture channels
+# that follow them in a gray + fHOG block are left out.
+DSST_CHANNELS = 1 + 27
 
 
 @njit(cache=True)
@@ -117,16 +120,19 @@ class FeatureExtractor:
 
     def allocate(self, side_px: int) -> np.ndarray:
         """Buffer for one ``side_px``-square patch: shape (D, side/cell, side/cell), float32."""
-        n = side_px // self.cell
-        return np.empty((self.layout.channels, n, n), np.float32)
+        return self.allocate_hw((side_px, side_px))
+
+    def allocate_hw(self, patch_hw: tuple[int, int]) -> np.ndarray:
+        """Buffer for one (h, w) px patch: shape (D, h/cell, w/cell), float32."""
+        return np.empty((self.layout.channels, patch_hw[0] // self.cell, patch_hw[1] // self.cell), np.float32)
 
     def compute(self, patch: np.ndarray, out: np.ndarray, bgr: bool = False) -> np.ndarray:
         """Fill ``out`` with the features of ``patch``.
 
         Parameters
         ----------
-        patch : ndarray, shape (S, S, 3) RGB or (S, S, 1), uint8
-        out : ndarray, shape (D, S/cell, S/cell), float32
+        patch : ndarray, shape (h, w, 3) RGB or (h, w, 1), uint8
+        out : ndarray, shape (D, h/cell, w/cell), float32
         bgr : bool
             ``patch`` is BGR (as OpenCV reads frames): the result equals that
             of its RGB version.
@@ -139,3 +145,8 @@ class FeatureExtractor:
                              f"{patch.dtype} patch: expected ({lay.channels}, {n_h}, {n_w}) float32 for uint8")
         _features_into(patch, self._table, self.cell, lay.gray, lay.fhog, lay.color_names, bgr, out)
         return out
+
+
+def dsst_extractor(cell: int) -> FeatureExtractor:
+    """Gray + fHOG extractor whose first :data:`DSST_CHANNELS` channels are DSST's feature."""
+    return FeatureExtractor(FeatureLayout(gray=True, fhog=True, color_names=False), None, cell)

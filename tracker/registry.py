@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from .cpcf import CPCFTracker
 from .errors import TrackerUnavailableError
+from .fdsst import FDSSTTracker
 from .kcf import KCFTracker
 from .nanotrack import FETCH_COMMAND, NanoTracker, find_weights, nanotrack_available
 from .opencv_peers import OPENCV_TRACKERS, OpenCVTracker, opencv_available
@@ -28,6 +29,7 @@ CPCF_FAMILY = {
 # The seed paper's hand-crafted peers, built in: name -> tracker class (``params_class`` names its parameters).
 CF_PEERS = {
     "kcf": KCFTracker,
+    "fdsst": FDSSTTracker,
 }
 
 NANOTRACK = "nanotrack"
@@ -41,6 +43,7 @@ DESCRIPTIONS = {
     "srdcf": "SRDCF-style baseline: CPCF without the consistency term",
     "nanotrack": "NanoTrack v2 Siamese tracker (OpenCV DNN)",
     "kcf": "KCF (Henriques et al. 2015): kernelized correlation filter, HOG and a Gaussian kernel",
+    "fdsst": "fDSST (Danelljan et al. 2017): PCA-compressed HOG filter, 17 scales interpolated to 33",
     "csrt_opencv": "OpenCV CSRT (discriminative correlation filter with channel reliability; contrib build)",
     "kcf_opencv": "OpenCV KCF (kernelized correlation filter; contrib build)",
     "mil": "OpenCV MIL (multiple-instance learning; not repeatable)",

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from scipy import fft as sfft
 
 from .peak import signed_frequencies
 
@@ -65,3 +66,28 @@ def resize_dft(spectrum: np.ndarray, size: tuple[int, ...]) -> np.ndarray:
             dst[..., new - tail:] = src[..., old - tail:]
         out = resized * (new / old)
     return out
+
+
+def upsample_real(image: np.ndarray, size_hw: tuple[int, int]) -> np.ndarray:
+    """Band-limited interpolation of a real map onto ``size_hw`` points: ``real(ifft2(resize_dft(fft2(image))))``.
+
+    Works on the half spectrum (``rfft2``/``irfft2``), which halves the cost.
+
+    Parameters
+    ----------
+    image : ndarray, shape (H, W), float32 or float64
+    size_hw : (int, int)
+        Output shape, each at least the input's.
+
+    Returns
+    -------
+    ndarray, shape size_hw, of the input's float precision
+    """
+    h, w = image.shape
+    new_h, new_w = (int(v) for v in size_hw)
+    rows = np.moveaxis(resize_dft(np.moveaxis(sfft.rfft2(image, workers=1), 0, -1), (new_h,)), -1, 0)
+    half = np.zeros((new_h, new_w // 2 + 1), rows.dtype)
+    # the non-negative frequencies of the columns; an even width's Nyquist term is dropped as resize_dft does
+    keep = (min(w, new_w) + 1) // 2
+    half[:, :keep] = rows[:, :keep] * (new_w / w)
+    return sfft.irfft2(half.astype(np.result_type(image.dtype, np.complex64)), s=(new_h, new_w), workers=1)

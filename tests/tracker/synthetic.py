@@ -49,3 +49,28 @@ def centre_errors(pred: np.ndarray, gt: np.ndarray) -> np.ndarray:
     cp = pred[:, :2] + (pred[:, 2:] - 1) / 2
     cg = gt[:, :2] + (gt[:, 2:] - 1) / 2
     return np.hypot(*(cp - cg).T)
+
+
+def growing_target_sequence(n_frames=25, frame_hw=(240, 320), target_hw=(40, 32), growth=0.2, seed=0):
+    """Frames and 1-based boxes of a textured patch that stays centred and grows linearly by ``growth``.
+
+    Returns
+    -------
+    frames : list of ndarray, (H, W, 3) uint8 BGR
+    boxes : ndarray, shape (n_frames, 4)
+        x, y, w, h (1-based); the last box is (1 + growth) times the first, to the pixel.
+    """
+    rng = np.random.default_rng(seed)
+    bg = textured_background(rng, frame_hw)
+    tgt = textured_target(rng, target_hw)
+    cy, cx = frame_hw[0] // 2, frame_hw[1] // 2
+    frames, boxes = [], []
+    for k in range(n_frames):
+        s = 1.0 + growth * k / max(n_frames - 1, 1)
+        th, tw = int(round(target_hw[0] * s)), int(round(target_hw[1] * s))
+        img = bg.copy()
+        y0, x0 = cy - th // 2, cx - tw // 2
+        img[y0:y0 + th, x0:x0 + tw] = cv2.resize(tgt, (tw, th), interpolation=cv2.INTER_LINEAR)
+        frames.append(img)
+        boxes.append((x0 + 1.0, y0 + 1.0, float(tw), float(th)))
+    return frames, np.asarray(boxes)

@@ -1,0 +1,102 @@
+"""fDSST: translation, scale, its closed-form filters, determinism and confidence."""
+
+import numpy as np
+import pytest
+from scipy import fft as sfft
+
+from tracker import create_tracker
+from tracker.errors import TrackerInputError, TrackerUnavailableError
+from tracker.fdsst import FDSSTParams, FDSSTTracker
+from tracker.params import CPCFParams
+
+from .synthetic import centre_errors, growing_target_sequence, moving_target_sequence
+
+
+def _track(frames, box, params=FDSSTParams()):
+    tracker = FDSSTTracker(params)
+    out = [tracker.initialize(frames[0], box)]
+    out += [tracker.update(f) for f in frames[1:]]
+    return tracker, out
+
+
+@pytest.mark.parametrize("velocity", [(2.0, 1.0), (-3.0, 2.0)])
+def test_translated_patch_is_found_to_the_pixel(velocity):
+    frames, gt = moving_target_sequence(start_xy=(150.0, 90.0), velocity_xy=velocity)
+    _, results = _track(frames, gt[0])
+    assert centre_errors(np.array([r.box for r in results]), gt).max() < 1.5
+
+
+def test_gray_frames():
+    frames, gt = moving_target_sequence(gray=True)
+    tracker, results = _track(frames, gt[0])
+    assert centre_errors(np.array([r.box for r in results]), gt).max() < 1.5
+
+
+def test_growing_target_is_reported_larger():
+    frames, gt = growing_target_sequence(growth=0.2)
+    _, results = _track(frames, gt[0])
+    last = results[-1]
+    assert last.box[2] / gt[0, 2] > 1.12 and last.box[3] / gt[0, 3] > 1.12
+    np.testing.assert_allclose(last.box[2:], gt[-1, 2:], rtol=0.05)
+    assert last.scale == pytest.approx(last.box[2] / gt[0, 2])
+    assert centre_errors(np.array([r.box for r in results]), gt).max() < 1.5
+
+
+def _ridge(filter_f, samples_f, label_f, lam):
+    """sum over frequencies of |sum_k G_k X_k - Y|^2 + lam sum_k |G_k|^2; samples on axis 0."""
+    fit = np.sum(filter_f * samples_f, axis=0) - label_f
+    return float(np.sum(np.abs(fit) ** 2) + lam * np.sum(np.abs(filter_f) ** 2))
+
+
+def test_first_frame_filters_minimise_their_objectives():
+    p = FDSSTParams()
+    frames, gt = moving_target_sequence(n_frames=1)
+    tracker = FDSSTTracker(p)
+    tracker.initialize(frames[0], gt[0])
+    rng = np.random.default_rng(5)
+    # translation: one sample, so num / (den + lambda) is the exact ridge regression solution per frequency
+    xf = sfft.rfft2(tracker._project(tracker._template))
+    g = tracker._num / (tracker._den + p.lam)
+    best = _ridge(g, xf, tracker._yf, p.lam)
+    for step in (1e-3, 1e-1):
+        noise = rng.standard_normal(g.shape) + 1j * rng.standard_normal(g.shape)
+        assert _ridge(g + step * np.abs(g).max() * noise, xf, tracker._yf, p.lam) > best
+    # the PCA basis is orthonormal and keeps num_compressed_dim of the 28 channels
+    proj = tracker._projection.astype(np.float64)
+    assert proj.shape == (28, p.num_compressed_dim)
+    np.testing.assert_allclose(proj.T @ proj, np.eye(p.num_compressed_dim), atol=1e-5)
+    # scale: the same closed form along the scale axis, in the QR-compressed space
+    sf = tracker._scale_filter
+    xs = sf._template
+    xsf = np.fft.fft(sf._window * (xs @ sf._basis), axis=0).T  # (k, S)
+    # the denominator, computed without the projection, is the projected sample's energy
+    np.testing.assert_allclose(sf._den, np.sum(np.abs(xsf) ** 2, axis=0), rtol=1e-9)
+    gs = (sf._num / (sf._den + p.lam)[:, None]).T
+    best = _ridge(gs, xsf, sf._label_f, p.lam)
+    noise = rng.standard_normal(gs.shape)
+    assert _ridge(gs + 1e-2 * np.abs(gs).max() * noise, xsf, sf._label_f, p.lam) > best
+
+
+def test_deterministic():
+    frames, gt = growing_target_sequence(n_frames=10)
+    runs = [[r.box for r in _track(frames, gt[0])[1]] for _ in range(2)]
+    assert runs[0] == runs[1]
+
+
+def test_confidence_in_unit_range_and_lower_on_a_blank_frame():
+    frames, gt = moving_target_sequence(n_frames=10)
+    tracker, results = _track(frames, gt[0])
+    on_target = tracker.confidence(results[-1].score)
+    off = tracker.confidence(tracker.update(np.full_like(frames[0], 128)).score)
+    assert 0.0 <= off < on_target <= 1.0
+    for s in (float("nan"), -5.0, 0.0, 1e9):
+        assert 0.0 <= tracker.confidence(s) <= 1.0
+
+
+def test_registry_and_params():
+    assert isinstance(create_tracker("fdsst"), FDSSTTracker)
+    assert create_tracker("fdsst", params=FDSSTParams(padding=1.5)).params.padding == 1.5
+    with pytest.raises(TrackerUnavailableError, match="FDSSTParams"):
+        create_tracker("fdsst", params=CPCFParams())
+    with pytest.raises(TrackerInputError, match="num_compressed_dim"):
+        FDSSTParams(num_compressed_dim=40)

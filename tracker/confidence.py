@@ -28,7 +28,10 @@ tracker                                confidence                               
 CPCF family (cpcf*, srdcf)             PSRM, linear from ``CPCFParams.confidence_``  yes
                                        ``psrm_floor`` (2) to ``_full`` (10)
 nanotrack                              Siamese score, linear from 0.90 to 0.99       yes
-OpenCV peers (mil, csrt, kcf)          found 1, lost 0                               no
+kcf, fdsst, staple                     PSR, linear from the params' ``confidence_``  yes
+                                       ``psr_floor`` to ``_full``
+OpenCV peers (mil, csrt_opencv,        found 1, lost 0                               no
+kcf_opencv)
 oracle                                 1 while the target projects, else 0           yes (it is the truth)
 =====================================  ============================================  =====================
 """

@@ -15,6 +15,7 @@ from .kcf import KCFTracker
 from .nanotrack import FETCH_COMMAND, NanoTracker, find_weights, nanotrack_available
 from .opencv_peers import OPENCV_TRACKERS, OpenCVTracker, opencv_available
 from .params import CPCFParams, srdcf_params
+from .staple import StapleTracker
 
 # The variant behind plain "cpcf": the one that measured better on UAV123 (see README).
 DEFAULT_CPCF_VARIANT = "reference"
@@ -30,6 +31,7 @@ CPCF_FAMILY = {
 CF_PEERS = {
     "kcf": KCFTracker,
     "fdsst": FDSSTTracker,
+    "staple": StapleTracker,
 }
 
 NANOTRACK = "nanotrack"
@@ -44,6 +46,7 @@ DESCRIPTIONS = {
     "nanotrack": "NanoTrack v2 Siamese tracker (OpenCV DNN)",
     "kcf": "KCF (Henriques et al. 2015): kernelized correlation filter, HOG and a Gaussian kernel",
     "fdsst": "fDSST (Danelljan et al. 2017): PCA-compressed HOG filter, 17 scales interpolated to 33",
+    "staple": "Staple (Bertinetto et al. 2016): HOG correlation filter merged with a colour-histogram score",
     "csrt_opencv": "OpenCV CSRT (discriminative correlation filter with channel reliability; contrib build)",
     "kcf_opencv": "OpenCV KCF (kernelized correlation filter; contrib build)",
     "mil": "OpenCV MIL (multiple-instance learning; not repeatable)",

@@ -101,11 +101,14 @@ class ScaleFilter(ScaleSampler):
         See :class:`ScaleSampler`.
     n_scales, step, sigma_factor, learning_rate, lam
         See :class:`tracker.params.CPCFParams`.
+    zero_end_window : bool
+        Window the scales with ``np.hanning`` (zero end points, as CPCF's
+        reference) or, if False, with MATLAB's ``hann`` (as Staple's).
     """
 
     def __init__(self, init_target_hw, base_target_hw, sample_side, frame_hw, *, n_scales: int,
                  step: float, sigma_factor: float, learning_rate: float, model_max_area: float,
-                 lam: float, cell: int, bgr: bool = False) -> None:
+                 lam: float, cell: int, bgr: bool = False, zero_end_window: bool = True) -> None:
         centre = math.ceil(n_scales / 2)
         exps = centre - np.arange(1, n_scales + 1)
         super().__init__(step ** exps.astype(np.float64), init_target_hw, base_target_hw, sample_side, frame_hw,
@@ -113,7 +116,7 @@ class ScaleFilter(ScaleSampler):
         sigma = math.sqrt(n_scales) * sigma_factor
         label = np.exp(-0.5 * (np.arange(1, n_scales + 1) - centre) ** 2 / sigma**2)
         self._label_f = np.fft.fft(label)
-        self._window = np.hanning(n_scales).astype(np.float32)
+        self._window = (np.hanning(n_scales) if zero_end_window else matlab_hann(n_scales)).astype(np.float32)
         self._lr = learning_rate
         self._lam = lam
         self._xs = np.empty((n_scales, self._hog[0].size), np.float32)

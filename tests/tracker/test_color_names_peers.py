@@ -44,8 +44,10 @@ def test_load_rejects_wrong_shape(tmp_path):
 
 
 def test_registry_names():
-    assert TRACKER_NAMES == ("cpcf", "cpcf_reference", "cpcf_paper", "srdcf", "nanotrack", "csrt", "kcf", "mil")
-    assert {"cpcf", "cpcf_reference", "cpcf_paper", "srdcf", "nanotrack", "mil"} <= set(available_trackers())
+    assert TRACKER_NAMES == ("cpcf", "cpcf_reference", "cpcf_paper", "srdcf", "kcf", "fdsst", "staple", "nanotrack",
+                             "csrt_opencv", "kcf_opencv", "mil")
+    assert {"cpcf", "cpcf_reference", "cpcf_paper", "srdcf", "kcf", "fdsst", "staple", "nanotrack",
+            "mil"} <= set(available_trackers())
 
 
 @pytest.fixture

@@ -1,0 +1,107 @@
+"""Staple: translation, scale, its two learners, determinism and confidence."""
+
+import numpy as np
+import pytest
+
+from tracker import create_tracker
+from tracker.errors import TrackerInputError, TrackerUnavailableError
+from tracker.params import CPCFParams
+from tracker.staple import StapleParams, StapleTracker
+
+from .synthetic import centre_errors, growing_target_sequence, moving_target_sequence
+
+
+def _track(frames, box, params=StapleParams()):
+    tracker = StapleTracker(params)
+    out = [tracker.initialize(frames[0], box)]
+    out += [tracker.update(f) for f in frames[1:]]
+    return tracker, out
+
+
+@pytest.mark.parametrize("velocity", [(2.0, 1.0), (-3.0, 2.0)])
+def test_translated_patch_is_found_to_the_pixel(velocity):
+    frames, gt = moving_target_sequence(start_xy=(150.0, 90.0), velocity_xy=velocity)
+    _, results = _track(frames, gt[0])
+    assert centre_errors(np.array([r.box for r in results]), gt).max() < 1.5
+
+
+@pytest.mark.parametrize("merge_factor", [0.0, 1.0])
+def test_each_learner_alone_finds_the_patch(merge_factor):
+    # 0: the correlation filter alone; 1: the colour histograms alone (the target's colours differ from the background's)
+    frames, gt = moving_target_sequence(start_xy=(150.0, 90.0))
+    _, results = _track(frames, gt[0], StapleParams(merge_factor=merge_factor))
+    assert centre_errors(np.array([r.box for r in results]), gt).max() < (1.5 if merge_factor == 0.0 else 4.0)
+
+
+def test_gray_frames():
+    frames, gt = moving_target_sequence(gray=True)
+    _, results = _track(frames, gt[0])
+    assert centre_errors(np.array([r.box for r in results]), gt).max() < 1.5
+
+
+def test_growing_target_is_reported_larger():
+    frames, gt = growing_target_sequence(growth=0.2)
+    _, results = _track(frames, gt[0])
+    last = results[-1]
+    assert last.box[2] / gt[0, 2] > 1.12 and last.box[3] / gt[0, 3] > 1.12
+    np.testing.assert_allclose(last.box[2:], gt[-1, 2:], rtol=0.05)
+    assert last.scale == pytest.approx(last.box[2] / gt[0, 2])
+
+
+def test_first_frame_filter_minimises_its_objective():
+    p = StapleParams()
+    frames, gt = moving_target_sequence(n_frames=1)
+    tracker = StapleTracker(p)
+    tracker.initialize(frames[0], gt[0])
+    patch = tracker._patch(frames[0], tracker._bg, tracker._norm_bg)
+    xf = tracker._features_f(patch).astype(np.complex128)
+    label_f = np.conj(tracker._yf_conj)
+    n = float(np.prod(tracker._cells))
+    # response^ = sum_k conj(G_k) X_k with G = num / (den + lambda): ridge regression with lambda * N per frequency
+    g = np.conj(tracker._num / (tracker._den + p.lam))
+
+    def objective(filt):
+        fit = np.sum(filt * xf, axis=0) - label_f
+        return float(np.sum(np.abs(fit) ** 2) + p.lam * n * np.sum(np.abs(filt) ** 2))
+
+    best = objective(g)
+    rng = np.random.default_rng(2)
+    for step in (1e-3, 1e-1):
+        noise = rng.standard_normal(g.shape) + 1j * rng.standard_normal(g.shape)
+        assert objective(g + step * np.abs(g).max() * noise) > best
+
+
+def test_colour_model_scores_the_target_above_the_background():
+    frames, gt = moving_target_sequence(n_frames=1)
+    tracker = StapleTracker()
+    tracker.initialize(frames[0], gt[0])
+    fg, bg = tracker._fg_hist, tracker._bg_hist
+    assert fg.sum() == pytest.approx(1.0) and bg.sum() == pytest.approx(1.0)
+    score = tracker._histogram_response(frames[0])
+    centre = (tracker._delta - 1) // 2
+    assert np.unravel_index(np.argmax(score), score.shape) == pytest.approx((centre, centre), abs=2)
+
+
+def test_deterministic():
+    frames, gt = growing_target_sequence(n_frames=10)
+    runs = [[r.box for r in _track(frames, gt[0])[1]] for _ in range(2)]
+    assert runs[0] == runs[1]
+
+
+def test_confidence_in_unit_range_and_lower_on_a_blank_frame():
+    frames, gt = moving_target_sequence(n_frames=10)
+    tracker, results = _track(frames, gt[0])
+    on_target = tracker.confidence(results[-1].score)
+    off = tracker.confidence(tracker.update(np.full_like(frames[0], 128)).score)
+    assert 0.0 <= off < on_target <= 1.0
+    for s in (float("nan"), -5.0, 0.0, 1e9):
+        assert 0.0 <= tracker.confidence(s) <= 1.0
+
+
+def test_registry_and_params():
+    assert isinstance(create_tracker("staple"), StapleTracker)
+    assert create_tracker("staple", params=StapleParams(merge_factor=0.5)).params.merge_factor == 0.5
+    with pytest.raises(TrackerUnavailableError, match="StapleParams"):
+        create_tracker("staple", params=CPCFParams())
+    with pytest.raises(TrackerInputError, match="n_bins"):
+        StapleParams(n_bins=30)

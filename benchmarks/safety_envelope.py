@@ -36,8 +36,8 @@ class _Lowest(Observer):
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--trackers", default=",".join(t for t in ("cpcf", "cpcf_paper", "srdcf", "csrt", "kcf", "mil",
-                                                                   "nanotrack") if t in available_trackers()) + ",oracle")
+    parser.add_argument("--trackers", default=",".join(t for t in ("cpcf", "cpcf_paper", "srdcf", "kcf", "csrt_opencv",
+                                                                   "kcf_opencv", "mil", "nanotrack") if t in available_trackers()) + ",oracle")
     parser.add_argument("--seeds", default="1,2,3")
     parser.add_argument("--duration", type=float, default=10.0)
     parser.add_argument("--scenes", default=",".join(c[0] for c in CASES))

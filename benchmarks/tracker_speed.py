@@ -14,7 +14,7 @@ and only the ratios measured in the same run compare.
 
 Prints per-sequence fps, each tracker's median over sequences and over
 frames, the ratios against ``--peer`` (default ``mil``, always installed) and
-against ``csrt`` when the contrib build is installed, measured in the same run,
+against ``csrt_opencv`` when the contrib build is installed, measured in the same run,
 and the MATLAB original's reported fps (another machine). NanoTrack runs when
 its weights are found (``$UAVTRACK_NANOTRACK`` or the user cache).
 ``--startup`` also times a fresh process to its first CPCF update, twice:
@@ -50,7 +50,8 @@ from tracker.nanotrack import find_weights  # noqa: E402
 from tracker.registry import available_trackers  # noqa: E402
 from tracker.specs import build as build_tracker  # noqa: E402
 
-DEFAULT_TRACKERS = ("cpcf", "cpcf_paper", "srdcf", "nanotrack", "mil", "csrt", "kcf")
+DEFAULT_TRACKERS = ("cpcf", "cpcf_paper", "srdcf", "kcf", "fdsst", "staple", "nanotrack", "mil", "csrt_opencv",
+                    "kcf_opencv")
 WARMUP_FRAMES = 4
 
 _STARTUP_SNIPPET = """
@@ -196,7 +197,7 @@ def main() -> int:
         print(f"{'matlab (report)':>15s}" + "".join(f"{ref.get(s.name, {}).get('fps_reported', float('nan')):12.1f}"
                                                    for s in sequences) + f"{matlab:12.1f}")
     print()
-    peers = [p for p in (args.peer, "csrt") if p in medians]
+    peers = [p for p in (args.peer, "csrt_opencv") if p in medians]
     for peer in dict.fromkeys(peers):
         print(f"ratio of medians over sequences to {peer} (same run): "
               + ", ".join(f"{n} {medians[n] / medians[peer]:.2f}x" for n in names if n != peer))

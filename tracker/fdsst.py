@@ -16,12 +16,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import fft as sfft
 
-from .confidence import ramp
-from .errors import TrackerInputError
 from .features import DSST_CHANNELS, dsst_extractor
-from .frames import FrameGuard, box_centre, centred_box, check_box
+from .frames import box_centre, centred_box, check_box
 from .patches import extract_patch
-from .peak import first_argmax_colmajor, psrm, round_half_away
+from .peak import first_argmax_colmajor, round_half_away
+from .peers import PSRPeer, require_valid
 from .result import TrackResult
 from .scale import FastScaleFilter
 from .windows import gaussian_label, hann_2d, upsample_real
@@ -57,12 +56,10 @@ class FDSSTParams:
                   "number_of_scales": 1 <= self.number_of_scales <= self.number_of_interp_scales,
                   "scale_step": self.scale_step > 1, "scale_sigma_factor": self.scale_sigma_factor > 0,
                   "confidence_psr_floor/full": self.confidence_psr_floor < self.confidence_psr_full}
-        bad = [name for name, ok in checks.items() if not ok]
-        if bad:
-            raise TrackerInputError(f"FDSSTParams: invalid value for {', '.join(bad)}")
+        require_valid("FDSSTParams", checks)
 
 
-class FDSSTTracker:
+class FDSSTTracker(PSRPeer):
     """Fast DSST: PCA-compressed translation filter and an interpolated 17/33-scale filter.
 
     Parameters
@@ -75,19 +72,9 @@ class FDSSTTracker:
     ramps it onto the flight stack's 0-1 scale.
     """
 
-    confidence_is_evidence = True  # a sharp single peak is evidence of the target
     params_class = FDSSTParams
-
-    def __init__(self, params: FDSSTParams = FDSSTParams(), name: str = "fdsst") -> None:
-        self.params = params
-        self.name = name
-        self.features: list[str] = ["gray", "fhog"]
-        self.deterministic = True
-        self._guard = FrameGuard()
-
-    def confidence(self, score: float) -> float:
-        """The PSR ``score`` on the 0-1 scale: linear from ``confidence_psr_floor`` to ``confidence_psr_full``."""
-        return ramp(score, self.params.confidence_psr_floor, self.params.confidence_psr_full)
+    default_name = "fdsst"
+    feature_names = ("gray", "fhog")
 
     def initialize(self, frame: np.ndarray, box) -> TrackResult:
         """Start tracking ``box`` (x, y, w, h, 1-based) in ``frame`` (uint8 BGR or gray)."""
@@ -134,7 +121,7 @@ class FDSSTTracker:
             disp *= p.cell_size
         self.pos = self.pos + np.array([round_half_away(v) for v in disp * self.scale])
         shifted = np.fft.fftshift(response)
-        score = psrm(shifted, p.psr_main_lobe_rate, 0.0)
+        score = self._psr(shifted)
         self.scale = self._scale_filter.detect(image, self.pos, self.scale)
         self._train(image)
         self._scale_filter.update_model(image, self.pos, self.scale)

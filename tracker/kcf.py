@@ -14,12 +14,11 @@ import cv2
 import numpy as np
 from scipy import fft as sfft
 
-from .confidence import ramp
-from .errors import TrackerInputError
 from .fhog import FHOG_CHANNELS, fhog_channels_first
-from .frames import FrameGuard, box_centre, centred_box, check_box
+from .frames import box_centre, centred_box, check_box
 from .patches import extract_patch
-from .peak import first_argmax_colmajor, psrm
+from .peak import first_argmax_colmajor
+from .peers import PSRPeer, require_valid
 from .result import TrackResult
 from .windows import gaussian_label, hann_2d
 
@@ -45,9 +44,7 @@ class KCFParams:
                   "output_sigma_factor": self.output_sigma_factor > 0, "interp_factor": 0 < self.interp_factor <= 1,
                   "cell_size": self.cell_size >= 1, "resize_diagonal": self.resize_diagonal > 0,
                   "confidence_psr_floor/full": self.confidence_psr_floor < self.confidence_psr_full}
-        bad = [name for name, ok in checks.items() if not ok]
-        if bad:
-            raise TrackerInputError(f"KCFParams: invalid value for {', '.join(bad)}")
+        require_valid("KCFParams", checks)
 
 
 def gaussian_correlation(xf: np.ndarray, x_energy: float, zf: np.ndarray, z_energy: float, sigma: float,
@@ -76,7 +73,7 @@ def gaussian_correlation(xf: np.ndarray, x_energy: float, zf: np.ndarray, z_ener
     return sfft.rfft2(np.exp(-dist / sigma**2), workers=1)
 
 
-class KCFTracker:
+class KCFTracker(PSRPeer):
     """Kernelized correlation filter on gray fHOG (31 channels).
 
     Parameters
@@ -89,19 +86,9 @@ class KCFTracker:
     the flight stack's 0-1 scale.
     """
 
-    confidence_is_evidence = True  # a sharp single peak is evidence of the target
     params_class = KCFParams
-
-    def __init__(self, params: KCFParams = KCFParams(), name: str = "kcf") -> None:
-        self.params = params
-        self.name = name
-        self.features: list[str] = ["fhog"]
-        self.deterministic = True
-        self._guard = FrameGuard()
-
-    def confidence(self, score: float) -> float:
-        """The PSR ``score`` on the 0-1 scale: linear from ``confidence_psr_floor`` to ``confidence_psr_full``."""
-        return ramp(score, self.params.confidence_psr_floor, self.params.confidence_psr_full)
+    default_name = "kcf"
+    feature_names = ("fhog",)
 
     def initialize(self, frame: np.ndarray, box) -> TrackResult:
         """Start tracking ``box`` (x, y, w, h, 1-based) in ``frame`` (uint8 BGR or gray)."""
@@ -142,7 +129,7 @@ class KCFTracker:
         dx = col - n_c if col + 1 > n_c / 2 else col
         self.pos = self.pos + p.cell_size * np.array([dy, dx], np.float64)
         shifted = np.fft.fftshift(response)
-        score = psrm(shifted, p.psr_main_lobe_rate, 0.0)
+        score = self._psr(shifted)
 
         x_sample = self._sample(image)
         xf = sfft.rfft2(x_sample, workers=1)

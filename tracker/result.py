@@ -21,7 +21,8 @@ class TrackResult:
         PSRM for CPCF/SRDCF (on target typically 13-35 on UAV123@10fps);
         NanoTrack's raw tracking score in [0, 1] (about 0.99 on target);
         50 (CPCF's PSRM clamp) or 0 for OpenCV trackers that only report
-        found / lost (MIL, CSRT, KCF). Callers map these scales onto one.
+        found / lost (mil, csrt_opencv, kcf_opencv); the PSR of the
+        response for kcf, fdsst and staple. Callers map these scales onto one.
     response : ndarray, shape (Hc, Wc), float32, or None
         Detection response at feature resolution, fftshifted so that zero
         displacement is at the centre. None on the first frame and for

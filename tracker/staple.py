@@ -16,12 +16,11 @@ import cv2
 import numpy as np
 from scipy import fft as sfft
 
-from .confidence import ramp
-from .errors import TrackerInputError
 from .features import DSST_CHANNELS, dsst_extractor
-from .frames import FrameGuard, box_centre, centred_box, check_box
+from .frames import box_centre, centred_box, check_box
 from .patches import extract_patch
-from .peak import first_argmax_colmajor, psrm, round_half_away
+from .peak import first_argmax_colmajor, round_half_away
+from .peers import PSRPeer, require_valid
 from .result import TrackResult
 from .scale import ScaleFilter
 from .windows import gaussian_label, hann_2d
@@ -59,9 +58,7 @@ class StapleParams:
                   "num_scales": self.num_scales >= 1, "scale_step": self.scale_step > 1,
                   "learning_rate_scale": 0 < self.learning_rate_scale <= 1,
                   "confidence_psr_floor/full": self.confidence_psr_floor < self.confidence_psr_full}
-        bad = [name for name, ok in checks.items() if not ok]
-        if bad:
-            raise TrackerInputError(f"StapleParams: invalid value for {', '.join(bad)}")
+        require_valid("StapleParams", checks)
 
 
 def _round(v) -> np.ndarray:
@@ -69,7 +66,7 @@ def _round(v) -> np.ndarray:
     return np.array([round_half_away(float(x)) for x in np.ravel(v)], np.int64)
 
 
-class StapleTracker:
+class StapleTracker(PSRPeer):
     """Sum of template and pixel-wise learners.
 
     Parameters
@@ -82,19 +79,9 @@ class StapleTracker:
     it onto the flight stack's 0-1 scale.
     """
 
-    confidence_is_evidence = True  # a sharp single peak is evidence of the target
     params_class = StapleParams
-
-    def __init__(self, params: StapleParams = StapleParams(), name: str = "staple") -> None:
-        self.params = params
-        self.name = name
-        self.features: list[str] = ["gray", "fhog", "colour-histogram"]
-        self.deterministic = True
-        self._guard = FrameGuard()
-
-    def confidence(self, score: float) -> float:
-        """The PSR ``score`` on the 0-1 scale: linear from ``confidence_psr_floor`` to ``confidence_psr_full``."""
-        return ramp(score, self.params.confidence_psr_floor, self.params.confidence_psr_full)
+    default_name = "staple"
+    feature_names = ("gray", "fhog", "colour-histogram")
 
     # ------------------------------------------------------------------ set-up
     def initialize(self, frame: np.ndarray, box) -> TrackResult:
@@ -141,7 +128,7 @@ class StapleTracker:
         row, col = first_argmax_colmajor(response)
         centre = (self._delta - 1) / 2.0
         self.pos = self.pos + (np.array([row, col], np.float64) - centre) / self._resize
-        score = psrm(response, p.psr_main_lobe_rate, 0.0)
+        score = self._psr(response)
         self.scale = self._scale_filter.detect(image, self.pos, self.scale)
         self._set_areas()
         self._train(image)

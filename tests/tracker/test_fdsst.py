@@ -1,13 +1,10 @@
-"""fDSST: translation, scale, its closed-form filters, determinism and confidence."""
+"""fDSST: translation, scale and its closed-form filters (shared promises: test_cf_peers.py)."""
 
 import numpy as np
 import pytest
 from scipy import fft as sfft
 
-from tracker import create_tracker
-from tracker.errors import TrackerInputError, TrackerUnavailableError
 from tracker.fdsst import FDSSTParams, FDSSTTracker
-from tracker.params import CPCFParams
 
 from .synthetic import centre_errors, growing_target_sequence, moving_target_sequence
 
@@ -75,28 +72,3 @@ def test_first_frame_filters_minimise_their_objectives():
     best = _ridge(gs, xsf, sf._label_f, p.lam)
     noise = rng.standard_normal(gs.shape)
     assert _ridge(gs + 1e-2 * np.abs(gs).max() * noise, xsf, sf._label_f, p.lam) > best
-
-
-def test_deterministic():
-    frames, gt = growing_target_sequence(n_frames=10)
-    runs = [[r.box for r in _track(frames, gt[0])[1]] for _ in range(2)]
-    assert runs[0] == runs[1]
-
-
-def test_confidence_in_unit_range_and_lower_on_a_blank_frame():
-    frames, gt = moving_target_sequence(n_frames=10)
-    tracker, results = _track(frames, gt[0])
-    on_target = tracker.confidence(results[-1].score)
-    off = tracker.confidence(tracker.update(np.full_like(frames[0], 128)).score)
-    assert 0.0 <= off < on_target <= 1.0
-    for s in (float("nan"), -5.0, 0.0, 1e9):
-        assert 0.0 <= tracker.confidence(s) <= 1.0
-
-
-def test_registry_and_params():
-    assert isinstance(create_tracker("fdsst"), FDSSTTracker)
-    assert create_tracker("fdsst", params=FDSSTParams(padding=1.5)).params.padding == 1.5
-    with pytest.raises(TrackerUnavailableError, match="FDSSTParams"):
-        create_tracker("fdsst", params=CPCFParams())
-    with pytest.raises(TrackerInputError, match="num_compressed_dim"):
-        FDSSTParams(num_compressed_dim=40)

@@ -1,13 +1,10 @@
-"""KCF: translation, its kernel ridge regression, determinism and confidence."""
+"""KCF: translation and its kernel ridge regression (shared promises: test_cf_peers.py)."""
 
 import numpy as np
 import pytest
 from scipy import fft as sfft
 
-from tracker import create_tracker
-from tracker.errors import TrackerInputError, TrackerUnavailableError
 from tracker.kcf import KCFParams, KCFTracker, gaussian_correlation
-from tracker.params import CPCFParams
 from tracker.windows import gaussian_label
 
 from .synthetic import centre_errors, moving_target_sequence
@@ -81,31 +78,3 @@ def test_ridge_regression_solution_minimises_its_objective():
         assert _ridge_objective(perturbed, kernel, label, p.lam) > best
     # the kernel matrix of a sample with itself is 1 on its diagonal (zero distance)
     assert kernel[0, 0] == pytest.approx(1.0)
-
-
-def test_deterministic():
-    frames, gt = moving_target_sequence(velocity_xy=(2.0, 1.0))
-    runs = [[r.box for r in _track(frames, gt[0])[1]] for _ in range(2)]
-    assert runs[0] == runs[1]
-
-
-def test_confidence_in_unit_range_and_lower_on_a_blank_frame():
-    frames, gt = moving_target_sequence(n_frames=10)
-    tracker, results = _track(frames, gt[0])
-    on_target = tracker.confidence(results[-1].score)
-    blank = tracker.update(np.full_like(frames[0], 128))
-    off = tracker.confidence(blank.score)
-    assert 0.0 <= off < on_target <= 1.0
-    assert results[-1].response.shape == tracker._cells
-    for s in (float("nan"), -5.0, 0.0, 1e9):
-        assert 0.0 <= tracker.confidence(s) <= 1.0
-
-
-def test_registry_and_params():
-    tracker = create_tracker("kcf")
-    assert isinstance(tracker, KCFTracker) and tracker.name == "kcf"
-    assert create_tracker("kcf", params=KCFParams(padding=2.0)).params.padding == 2.0
-    with pytest.raises(TrackerUnavailableError, match="KCFParams"):
-        create_tracker("kcf", params=CPCFParams())
-    with pytest.raises(TrackerInputError, match="interp_factor"):
-        KCFParams(interp_factor=0.0)

@@ -1,11 +1,8 @@
-"""Staple: translation, scale, its two learners, determinism and confidence."""
+"""Staple: translation, scale and its two learners (shared promises: test_cf_peers.py)."""
 
 import numpy as np
 import pytest
 
-from tracker import create_tracker
-from tracker.errors import TrackerInputError, TrackerUnavailableError
-from tracker.params import CPCFParams
 from tracker.staple import StapleParams, StapleTracker
 
 from .synthetic import centre_errors, growing_target_sequence, moving_target_sequence
@@ -80,28 +77,3 @@ def test_colour_model_scores_the_target_above_the_background():
     score = tracker._histogram_response(frames[0])
     centre = (tracker._delta - 1) // 2
     assert np.unravel_index(np.argmax(score), score.shape) == pytest.approx((centre, centre), abs=2)
-
-
-def test_deterministic():
-    frames, gt = growing_target_sequence(n_frames=10)
-    runs = [[r.box for r in _track(frames, gt[0])[1]] for _ in range(2)]
-    assert runs[0] == runs[1]
-
-
-def test_confidence_in_unit_range_and_lower_on_a_blank_frame():
-    frames, gt = moving_target_sequence(n_frames=10)
-    tracker, results = _track(frames, gt[0])
-    on_target = tracker.confidence(results[-1].score)
-    off = tracker.confidence(tracker.update(np.full_like(frames[0], 128)).score)
-    assert 0.0 <= off < on_target <= 1.0
-    for s in (float("nan"), -5.0, 0.0, 1e9):
-        assert 0.0 <= tracker.confidence(s) <= 1.0
-
-
-def test_registry_and_params():
-    assert isinstance(create_tracker("staple"), StapleTracker)
-    assert create_tracker("staple", params=StapleParams(merge_factor=0.5)).params.merge_factor == 0.5
-    with pytest.raises(TrackerUnavailableError, match="StapleParams"):
-        create_tracker("staple", params=CPCFParams())
-    with pytest.raises(TrackerInputError, match="n_bins"):
-        StapleParams(n_bins=30)

@@ -1,0 +1,63 @@
+"""What every built-in correlation-filter peer (kcf, fdsst, staple) promises: registry, params, determinism, confidence."""
+
+import numpy as np
+import pytest
+
+from tracker import create_tracker
+from tracker.errors import TrackerInputError, TrackerUnavailableError
+from tracker.params import CPCFParams
+from tracker.registry import CF_PEERS, available_trackers, unavailable_reason
+
+from .synthetic import growing_target_sequence, moving_target_sequence
+
+# name -> (a field and a valid non-default value, a field and an invalid value)
+CHANGES = {
+    "kcf": (("padding", 2.0), ("interp_factor", 0.0)),
+    "fdsst": (("padding", 1.5), ("num_compressed_dim", 40)),
+    "staple": (("merge_factor", 0.5), ("n_bins", 30)),
+}
+
+
+def _boxes(tracker, frames, box):
+    out = [tracker.initialize(frames[0], box)]
+    return out + [tracker.update(f) for f in frames[1:]]
+
+
+def test_every_peer_is_tested_and_builds_here():
+    assert set(CF_PEERS) == set(CHANGES)
+    assert set(CF_PEERS) <= set(available_trackers())
+    assert all(unavailable_reason(name) is None for name in CF_PEERS)
+
+
+@pytest.mark.parametrize("name", sorted(CHANGES))
+def test_registry_builds_it_with_its_own_params(name):
+    cls = CF_PEERS[name]
+    tracker = create_tracker(name)
+    assert isinstance(tracker, cls) and tracker.name == name and tracker.params == cls.params_class()
+    (field, value), (bad_field, bad_value) = CHANGES[name]
+    assert getattr(create_tracker(name, params=cls.params_class(**{field: value})).params, field) == value
+    with pytest.raises(TrackerUnavailableError, match=cls.params_class.__name__):
+        create_tracker(name, params=CPCFParams())
+    with pytest.raises(TrackerInputError, match=bad_field):
+        cls.params_class(**{bad_field: bad_value})
+
+
+@pytest.mark.parametrize("name", sorted(CHANGES))
+def test_deterministic(name):
+    frames, gt = growing_target_sequence(n_frames=10)
+    runs = [[r.box for r in _boxes(create_tracker(name), frames, gt[0])] for _ in range(2)]
+    assert runs[0] == runs[1]
+
+
+@pytest.mark.parametrize("name", sorted(CHANGES))
+def test_confidence_in_unit_range_and_lower_on_a_blank_frame(name):
+    frames, gt = moving_target_sequence(n_frames=10)
+    tracker = create_tracker(name)
+    results = _boxes(tracker, frames, gt[0])
+    assert np.isnan(results[0].score) and results[0].response is None
+    on_target = tracker.confidence(results[-1].score)
+    blank = tracker.update(np.full_like(frames[0], 128))
+    assert 0.0 <= tracker.confidence(blank.score) < on_target <= 1.0
+    assert results[-1].response.ndim == 2 and results[-1].response.dtype == np.float32
+    for s in (float("nan"), -5.0, 0.0, 1e9, float("inf")):
+        assert 0.0 <= tracker.confidence(s) <= 1.0

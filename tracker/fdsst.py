@@ -17,7 +17,7 @@ import numpy as np
 from scipy import fft as sfft
 
 from .features import DSST_CHANNELS, dsst_extractor
-from .frames import box_centre, centred_box, check_box
+from .frames import centred_box
 from .patches import extract_patch
 from .peak import first_argmax_colmajor, round_half_away
 from .peers import PSRPeer, require_valid
@@ -79,13 +79,9 @@ class FDSSTTracker(PSRPeer):
     def initialize(self, frame: np.ndarray, box) -> TrackResult:
         """Start tracking ``box`` (x, y, w, h, 1-based) in ``frame`` (uint8 BGR or gray)."""
         p = self.params
-        frame = self._guard.start(frame)
-        x, y, w, h = check_box(box, frame.shape[:2])
-        self._bgr = frame.ndim == 3 and frame.shape[2] == 3
+        frame, target_hw = self._start(frame, box)
         image = self._working(frame)
-        self.pos = box_centre(x, y, w, h)
-        target_hw = np.array([h, w], np.float64)
-        self.scale = max(1.0, math.sqrt(h * w / p.translation_model_max_area))
+        self.scale = max(1.0, math.sqrt(float(np.prod(target_hw)) / p.translation_model_max_area))
         self._scale0 = self.scale
         self.base_hw = target_hw / self.scale
         cell = p.cell_size
@@ -129,9 +125,6 @@ class FDSSTTracker(PSRPeer):
                            scale=float(self.scale / self._scale0))
 
     # ----------------------------------------------------------------- helpers
-    def _working(self, frame: np.ndarray) -> np.ndarray:
-        return frame[:, :, None] if frame.ndim == 2 else frame
-
     def _sample(self, image: np.ndarray) -> np.ndarray:
         """Gray + 27 HOG channels of the window at ``pos`` and ``scale``, shape (28, h, w), float32 (reused)."""
         size = tuple(int(math.floor(v * self.scale)) for v in self._sample_hw)

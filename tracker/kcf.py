@@ -15,7 +15,7 @@ import numpy as np
 from scipy import fft as sfft
 
 from .fhog import FHOG_CHANNELS, fhog_channels_first
-from .frames import box_centre, centred_box, check_box
+from .frames import centred_box
 from .patches import extract_patch
 from .peak import first_argmax_colmajor
 from .peers import PSRPeer, require_valid
@@ -93,12 +93,10 @@ class KCFTracker(PSRPeer):
     def initialize(self, frame: np.ndarray, box) -> TrackResult:
         """Start tracking ``box`` (x, y, w, h, 1-based) in ``frame`` (uint8 BGR or gray)."""
         p = self.params
-        frame = self._guard.start(frame)
-        x, y, w, h = check_box(box, frame.shape[:2])
-        self._target_hw = np.array([h, w], np.float64)
+        frame, self._target_hw = self._start(frame, box)
         # Large targets are tracked on the frame at half size, as the authors' code does (speed).
-        self._half = math.sqrt(w * h) >= p.resize_diagonal
-        self.pos = self._to_working_pos(box_centre(x, y, w, h))
+        self._half = math.sqrt(float(np.prod(self._target_hw))) >= p.resize_diagonal
+        self.pos = self._to_working_pos(self.pos)
         target = self._target_hw / 2.0 if self._half else self._target_hw
         cell = p.cell_size
         self._window_hw = tuple(max(int(math.floor(v * (1.0 + p.padding))), 2 * cell) for v in target)

@@ -6,7 +6,7 @@ import numpy as np
 
 from .confidence import ramp
 from .errors import TrackerInputError
-from .frames import FrameGuard
+from .frames import FrameGuard, box_centre, check_box
 from .peak import psrm
 
 
@@ -36,6 +36,21 @@ class PSRPeer:
         self.features: list[str] = list(self.feature_names)
         self.deterministic = True
         self._guard = FrameGuard()
+
+    def _start(self, frame: np.ndarray, box) -> tuple[np.ndarray, np.ndarray]:
+        """Check the first frame and box; set ``pos`` (box centre, row/col) and ``_bgr``.
+
+        Returns the checked frame and the target size (h, w) in px, float64.
+        """
+        frame = self._guard.start(frame)
+        x, y, w, h = check_box(box, frame.shape[:2])
+        self._bgr = frame.ndim == 3 and frame.shape[2] == 3
+        self.pos = box_centre(x, y, w, h)
+        return frame, np.array([h, w], np.float64)
+
+    def _working(self, frame: np.ndarray) -> np.ndarray:
+        """A checked frame as (H, W, C) uint8 (a gray (H, W) frame gets a channel axis)."""
+        return frame[:, :, None] if frame.ndim == 2 else frame
 
     def confidence(self, score: float) -> float:
         """The PSR ``score`` on the 0-1 scale: linear from ``confidence_psr_floor`` to ``confidence_psr_full``."""

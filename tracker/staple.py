@@ -17,7 +17,7 @@ import numpy as np
 from scipy import fft as sfft
 
 from .features import DSST_CHANNELS, dsst_extractor
-from .frames import box_centre, centred_box, check_box
+from .frames import centred_box
 from .patches import extract_patch
 from .peak import first_argmax_colmajor, round_half_away
 from .peers import PSRPeer, require_valid
@@ -87,13 +87,9 @@ class StapleTracker(PSRPeer):
     def initialize(self, frame: np.ndarray, box) -> TrackResult:
         """Start tracking ``box`` (x, y, w, h, 1-based) in ``frame`` (uint8 BGR or gray)."""
         p = self.params
-        frame = self._guard.start(frame)
-        x, y, w, h = check_box(box, frame.shape[:2])
-        self._bgr = frame.ndim == 3 and frame.shape[2] == 3
+        frame, self.base_hw = self._start(frame, box)
         image = self._working(frame)
         self._frame_hw = np.array(image.shape[:2], np.int64)
-        self.pos = box_centre(x, y, w, h)
-        self.base_hw = np.array([h, w], np.float64)
         self.scale = 1.0
         self._set_areas()
         # The normalised window and the score maps keep their first-frame sizes.
@@ -136,9 +132,6 @@ class StapleTracker(PSRPeer):
                            scale=float(self.scale))
 
     # ----------------------------------------------------------------- helpers
-    def _working(self, frame: np.ndarray) -> np.ndarray:
-        return frame[:, :, None] if frame.ndim == 2 else frame
-
     def _set_areas(self) -> None:
         """Background and foreground areas (px, even margins) around the current target, and the resize factor."""
         p = self.params

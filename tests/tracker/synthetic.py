@@ -74,3 +74,8 @@ def growing_target_sequence(n_frames=25, frame_hw=(240, 320), target_hw=(40, 32)
         frames.append(img)
         boxes.append((x0 + 1.0, y0 + 1.0, float(tw), float(th)))
     return frames, np.asarray(boxes)
+
+
+def run_sequence(tracker, frames, box) -> list:
+    """``tracker``'s TrackResults over ``frames``, initialised on the first with ``box``."""
+    return [tracker.initialize(frames[0], box)] + [tracker.update(f) for f in frames[1:]]

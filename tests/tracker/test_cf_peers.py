@@ -1,4 +1,5 @@
-"""What every built-in correlation-filter peer (kcf, fdsst, staple) promises: registry, params, determinism, confidence."""
+"""What every built-in correlation-filter peer (kcf, fdsst, staple) promises: registry, params, determinism,
+confidence, gray frames, and (fdsst, staple) the scale followed."""
 
 import numpy as np
 import pytest
@@ -8,7 +9,7 @@ from tracker.errors import TrackerInputError, TrackerUnavailableError
 from tracker.params import CPCFParams
 from tracker.registry import CF_PEERS, available_trackers, unavailable_reason
 
-from .synthetic import growing_target_sequence, moving_target_sequence
+from .synthetic import centre_errors, growing_target_sequence, moving_target_sequence, run_sequence
 
 # name -> (a field and a valid non-default value, a field and an invalid value)
 CHANGES = {
@@ -16,11 +17,6 @@ CHANGES = {
     "fdsst": (("padding", 1.5), ("num_compressed_dim", 40)),
     "staple": (("merge_factor", 0.5), ("n_bins", 30)),
 }
-
-
-def _boxes(tracker, frames, box):
-    out = [tracker.initialize(frames[0], box)]
-    return out + [tracker.update(f) for f in frames[1:]]
 
 
 def test_every_peer_is_tested_and_builds_here():
@@ -45,7 +41,7 @@ def test_registry_builds_it_with_its_own_params(name):
 @pytest.mark.parametrize("name", sorted(CHANGES))
 def test_deterministic(name):
     frames, gt = growing_target_sequence(n_frames=10)
-    runs = [[r.box for r in _boxes(create_tracker(name), frames, gt[0])] for _ in range(2)]
+    runs = [[r.box for r in run_sequence(create_tracker(name), frames, gt[0])] for _ in range(2)]
     assert runs[0] == runs[1]
 
 
@@ -53,7 +49,7 @@ def test_deterministic(name):
 def test_confidence_in_unit_range_and_lower_on_a_blank_frame(name):
     frames, gt = moving_target_sequence(n_frames=10)
     tracker = create_tracker(name)
-    results = _boxes(tracker, frames, gt[0])
+    results = run_sequence(tracker, frames, gt[0])
     assert np.isnan(results[0].score) and results[0].response is None
     on_target = tracker.confidence(results[-1].score)
     blank = tracker.update(np.full_like(frames[0], 128))
@@ -61,3 +57,31 @@ def test_confidence_in_unit_range_and_lower_on_a_blank_frame(name):
     assert results[-1].response.ndim == 2 and results[-1].response.dtype == np.float32
     for s in (float("nan"), -5.0, 0.0, 1e9, float("inf")):
         assert 0.0 <= tracker.confidence(s) <= 1.0
+
+
+@pytest.mark.parametrize("name", sorted(CHANGES))
+def test_gray_frames(name):
+    # whole-cell steps: KCF's integer-cell peak then finds them exactly too
+    frames, gt = moving_target_sequence(n_frames=20, velocity_xy=(4.0, 4.0), gray=True)
+    boxes = np.array([r.box for r in run_sequence(create_tracker(name), frames, gt[0])])
+    assert centre_errors(boxes, gt).max() < 1.5
+
+
+@pytest.mark.parametrize("name", ["fdsst", "staple"])
+def test_growing_target_is_reported_larger(name):
+    frames, gt = growing_target_sequence(growth=0.2)
+    results = run_sequence(create_tracker(name), frames, gt[0])
+    last = results[-1]
+    assert last.box[2] / gt[0, 2] > 1.12 and last.box[3] / gt[0, 3] > 1.12
+    np.testing.assert_allclose(last.box[2:], gt[-1, 2:], rtol=0.05)
+    assert last.scale == pytest.approx(last.box[2] / gt[0, 2])
+    assert centre_errors(np.array([r.box for r in results]), gt).max() < 1.5
+
+
+@pytest.mark.parametrize("name", ["fdsst", "staple"])
+@pytest.mark.parametrize("velocity", [(2.0, 1.0), (-3.0, 2.0)])
+def test_translated_patch_is_found_to_the_pixel(name, velocity):
+    # pixel-resolution peaks (KCF's whole-cell peak: test_kcf.py)
+    frames, gt = moving_target_sequence(start_xy=(150.0, 90.0), velocity_xy=velocity)
+    results = run_sequence(create_tracker(name), frames, gt[0])
+    assert centre_errors(np.array([r.box for r in results]), gt).max() < 1.5

@@ -1,42 +1,11 @@
-"""fDSST: translation, scale and its closed-form filters (shared promises: test_cf_peers.py)."""
+"""fDSST: translation and its closed-form filters (scale and the shared promises: test_cf_peers.py)."""
 
 import numpy as np
-import pytest
 from scipy import fft as sfft
 
 from tracker.fdsst import FDSSTParams, FDSSTTracker
 
-from .synthetic import centre_errors, growing_target_sequence, moving_target_sequence
-
-
-def _track(frames, box, params=FDSSTParams()):
-    tracker = FDSSTTracker(params)
-    out = [tracker.initialize(frames[0], box)]
-    out += [tracker.update(f) for f in frames[1:]]
-    return tracker, out
-
-
-@pytest.mark.parametrize("velocity", [(2.0, 1.0), (-3.0, 2.0)])
-def test_translated_patch_is_found_to_the_pixel(velocity):
-    frames, gt = moving_target_sequence(start_xy=(150.0, 90.0), velocity_xy=velocity)
-    _, results = _track(frames, gt[0])
-    assert centre_errors(np.array([r.box for r in results]), gt).max() < 1.5
-
-
-def test_gray_frames():
-    frames, gt = moving_target_sequence(gray=True)
-    tracker, results = _track(frames, gt[0])
-    assert centre_errors(np.array([r.box for r in results]), gt).max() < 1.5
-
-
-def test_growing_target_is_reported_larger():
-    frames, gt = growing_target_sequence(growth=0.2)
-    _, results = _track(frames, gt[0])
-    last = results[-1]
-    assert last.box[2] / gt[0, 2] > 1.12 and last.box[3] / gt[0, 3] > 1.12
-    np.testing.assert_allclose(last.box[2:], gt[-1, 2:], rtol=0.05)
-    assert last.scale == pytest.approx(last.box[2] / gt[0, 2])
-    assert centre_errors(np.array([r.box for r in results]), gt).max() < 1.5
+from .synthetic import moving_target_sequence
 
 
 def _ridge(filter_f, samples_f, label_f, lam):

@@ -7,27 +7,20 @@ from scipy import fft as sfft
 from tracker.kcf import KCFParams, KCFTracker, gaussian_correlation
 from tracker.windows import gaussian_label
 
-from .synthetic import centre_errors, moving_target_sequence
-
-
-def _track(frames, box, params=KCFParams()):
-    tracker = KCFTracker(params)
-    out = [tracker.initialize(frames[0], box)]
-    out += [tracker.update(f) for f in frames[1:]]
-    return tracker, out
+from .synthetic import centre_errors, moving_target_sequence, run_sequence
 
 
 @pytest.mark.parametrize("velocity", [(4.0, 0.0), (0.0, 4.0), (-4.0, 4.0)])
 def test_translation_by_whole_cells_is_found_exactly(velocity):
     frames, gt = moving_target_sequence(n_frames=20, start_xy=(140.0, 90.0), velocity_xy=velocity)
-    _, results = _track(frames, gt[0])
+    results = run_sequence(KCFTracker(), frames, gt[0])
     assert centre_errors(np.array([r.box for r in results]), gt).max() < 1.0
 
 
 def test_any_translation_is_found_to_half_a_cell():
     # the paper's integer-cell peak: the error stays within half a cell (2 px) plus rounding
     frames, gt = moving_target_sequence(velocity_xy=(2.0, 1.0))
-    _, results = _track(frames, gt[0])
+    results = run_sequence(KCFTracker(), frames, gt[0])
     boxes = np.array([r.box for r in results])
     assert centre_errors(boxes, gt).max() <= 3.0
     assert np.all(boxes[:, 2:] == gt[0, 2:])  # no scale estimation: the box keeps its size
@@ -36,14 +29,9 @@ def test_any_translation_is_found_to_half_a_cell():
 def test_large_target_is_tracked_at_half_resolution():
     frames, gt = moving_target_sequence(n_frames=15, frame_hw=(480, 640), target_hw=(120, 100),
                                         start_xy=(200.0, 150.0), velocity_xy=(8.0, 8.0))
-    tracker, results = _track(frames, gt[0])
+    tracker = KCFTracker()
+    results = run_sequence(tracker, frames, gt[0])
     assert tracker._half
-    assert centre_errors(np.array([r.box for r in results]), gt).max() < 1.0
-
-
-def test_gray_frames():
-    frames, gt = moving_target_sequence(n_frames=20, velocity_xy=(4.0, 4.0), gray=True)
-    _, results = _track(frames, gt[0])
     assert centre_errors(np.array([r.box for r in results]), gt).max() < 1.0
 
 

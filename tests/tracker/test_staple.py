@@ -1,48 +1,19 @@
-"""Staple: translation, scale and its two learners (shared promises: test_cf_peers.py)."""
+"""Staple: translation and its two learners (scale and the shared promises: test_cf_peers.py)."""
 
 import numpy as np
 import pytest
 
 from tracker.staple import StapleParams, StapleTracker
 
-from .synthetic import centre_errors, growing_target_sequence, moving_target_sequence
-
-
-def _track(frames, box, params=StapleParams()):
-    tracker = StapleTracker(params)
-    out = [tracker.initialize(frames[0], box)]
-    out += [tracker.update(f) for f in frames[1:]]
-    return tracker, out
-
-
-@pytest.mark.parametrize("velocity", [(2.0, 1.0), (-3.0, 2.0)])
-def test_translated_patch_is_found_to_the_pixel(velocity):
-    frames, gt = moving_target_sequence(start_xy=(150.0, 90.0), velocity_xy=velocity)
-    _, results = _track(frames, gt[0])
-    assert centre_errors(np.array([r.box for r in results]), gt).max() < 1.5
+from .synthetic import centre_errors, moving_target_sequence, run_sequence
 
 
 @pytest.mark.parametrize("merge_factor", [0.0, 1.0])
 def test_each_learner_alone_finds_the_patch(merge_factor):
     # 0: the correlation filter alone; 1: the colour histograms alone (the target's colours differ from the background's)
     frames, gt = moving_target_sequence(start_xy=(150.0, 90.0))
-    _, results = _track(frames, gt[0], StapleParams(merge_factor=merge_factor))
+    results = run_sequence(StapleTracker(StapleParams(merge_factor=merge_factor)), frames, gt[0])
     assert centre_errors(np.array([r.box for r in results]), gt).max() < (1.5 if merge_factor == 0.0 else 4.0)
-
-
-def test_gray_frames():
-    frames, gt = moving_target_sequence(gray=True)
-    _, results = _track(frames, gt[0])
-    assert centre_errors(np.array([r.box for r in results]), gt).max() < 1.5
-
-
-def test_growing_target_is_reported_larger():
-    frames, gt = growing_target_sequence(growth=0.2)
-    _, results = _track(frames, gt[0])
-    last = results[-1]
-    assert last.box[2] / gt[0, 2] > 1.12 and last.box[3] / gt[0, 3] > 1.12
-    np.testing.assert_allclose(last.box[2:], gt[-1, 2:], rtol=0.05)
-    assert last.scale == pytest.approx(last.box[2] / gt[0, 2])
 
 
 def test_first_frame_filter_minimises_its_objective():

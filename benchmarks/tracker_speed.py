@@ -15,7 +15,8 @@ and only the ratios measured in the same run compare.
 Prints per-sequence fps, each tracker's median over sequences and over
 frames, the ratios against ``--peer`` (default ``mil``, always installed) and
 against ``csrt_opencv`` when the contrib build is installed, measured in the same run,
-and the MATLAB original's reported fps (another machine). NanoTrack runs when
+the MATLAB original's reported fps (another machine), and each peer's ratio to
+``cpcf`` beside the seed paper's (its Table I). NanoTrack runs when
 its weights are found (``$UAVTRACK_NANOTRACK`` or the user cache).
 ``--startup`` also times a fresh process to its first CPCF update, twice:
 with an empty numba cache (everything compiles) and with the cache the first
@@ -53,6 +54,9 @@ from tracker.specs import build as build_tracker  # noqa: E402
 DEFAULT_TRACKERS = ("cpcf", "cpcf_paper", "srdcf", "kcf", "fdsst", "staple", "nanotrack", "mil", "csrt_opencv",
                     "kcf_opencv")
 WARMUP_FRAMES = 4
+# The seed paper's Table I: fps of the hand-crafted trackers on one CPU (its machine), by our registry name.
+PAPER_FPS = {"kcf": 651.0, "fdsst": 168.0, "staple": 65.4, "bacf": 56.0, "cpcf": 43.0, "strcf": 28.5,
+             "srdcf": 14.0, "csrt_opencv": 12.1}
 
 _STARTUP_SNIPPET = """
 import time; t0 = time.perf_counter()
@@ -201,6 +205,11 @@ def main() -> int:
     for peer in dict.fromkeys(peers):
         print(f"ratio of medians over sequences to {peer} (same run): "
               + ", ".join(f"{n} {medians[n] / medians[peer]:.2f}x" for n in names if n != peer))
+    paper = [n for n in names if n in PAPER_FPS and n != "cpcf"]
+    if "cpcf" in medians and paper:
+        print("ratio to cpcf, ours (same run) / the seed paper's Table I: "
+              + ", ".join(f"{n} {medians[n] / medians['cpcf']:.2f}x / {PAPER_FPS[n] / PAPER_FPS['cpcf']:.2f}x"
+                          for n in sorted(paper, key=PAPER_FPS.get, reverse=True)))
     if "cpcf" in medians and "nanotrack" in medians:
         print(f"cpcf / nanotrack (same run): {medians['cpcf'] / medians['nanotrack']:.2f}x")
     if matlab:

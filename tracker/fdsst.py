@@ -45,8 +45,8 @@ class FDSSTParams:
     scale_model_max_area: float = 32.0 * 16.0  # scale sample area cap, px^2
     # the flight stack's reading of the score (tracker.confidence); not part of the paper's tracker
     psr_main_lobe_rate: float = 0.225  # PSR main-lobe side as a fraction of sqrt(map size)
-    confidence_psr_floor: float = 3.0  # PSR at confidence 0, PSR units
-    confidence_psr_full: float = 10.0  # PSR at confidence 1, PSR units
+    confidence_psr_floor: float = 10.0  # PSR at confidence 0 (UAV123 medians: target absent 7.1, lost 14.5), PSR units
+    confidence_psr_full: float = 30.0  # PSR at confidence 1 (on target: first quartile 18, median 68), PSR units
 
     def __post_init__(self) -> None:
         checks = {"padding": self.padding >= 0, "lam": self.lam > 0, "learning_rate": 0 < self.learning_rate <= 1,
@@ -132,7 +132,7 @@ class FDSSTTracker(PSRPeer):
         return self._extractor.compute(patch, self._buf, bgr=self._bgr)[:DSST_CHANNELS]
 
     def _project(self, features: np.ndarray) -> np.ndarray:
-        """PCA-compressed, cosine-windowed features, shape (k, h, w), float32 (single precision, as the paper's code)."""
+        """PCA-compressed, cosine-windowed features, shape (k, h, w), float32 (as the paper's code)."""
         flat = features.reshape(features.shape[0], -1)
         return (self._projection.T @ flat).reshape((-1,) + features.shape[1:]) * self._cos
 

@@ -36,8 +36,8 @@ class KCFParams:
     resize_diagonal: float = 100.0  # a target with sqrt(w*h) >= this is tracked at half resolution, px
     # the flight stack's reading of the score (tracker.confidence); not part of the paper's tracker
     psr_main_lobe_rate: float = 0.225  # PSR main-lobe side as a fraction of sqrt(map cells)
-    confidence_psr_floor: float = 3.0  # PSR at confidence 0, PSR units
-    confidence_psr_full: float = 10.0  # PSR at confidence 1, PSR units
+    confidence_psr_floor: float = 8.0  # PSR at confidence 0 (UAV123 medians: target absent 6.3, lost 10.9), PSR units
+    confidence_psr_full: float = 24.0  # PSR at confidence 1 (the first quartile on target), PSR units
 
     def __post_init__(self) -> None:
         checks = {"padding": self.padding >= 0, "lam": self.lam > 0, "kernel_sigma": self.kernel_sigma > 0,

@@ -46,8 +46,8 @@ class StapleParams:
     scale_model_max_area: float = 32.0 * 16.0  # scale sample area cap, px^2
     # the flight stack's reading of the score (tracker.confidence); not part of the paper's tracker
     psr_main_lobe_rate: float = 0.225  # PSR main-lobe side as a fraction of sqrt(map size)
-    confidence_psr_floor: float = 3.0  # PSR at confidence 0, PSR units
-    confidence_psr_full: float = 10.0  # PSR at confidence 1, PSR units
+    confidence_psr_floor: float = 7.0  # PSR at confidence 0 (UAV123 medians: target absent 6.6), PSR units
+    confidence_psr_full: float = 20.0  # PSR at confidence 1 (about the median on target, 21), PSR units
 
     def __post_init__(self) -> None:
         checks = {"cell_size": self.cell_size >= 1, "fixed_area": self.fixed_area > 0,
@@ -75,8 +75,9 @@ class StapleTracker(PSRPeer):
     name : str
         Registry name, reported in results.
 
-    Its score is the PSR of the merged response; :meth:`confidence` ramps
-    it onto the flight stack's 0-1 scale.
+    Its score is the PSR of the correlation filter's (template) response,
+    over the whole window; :meth:`confidence` ramps it onto the flight
+    stack's 0-1 scale. The result's ``response`` is the merged map.
     """
 
     params_class = StapleParams
@@ -111,6 +112,7 @@ class StapleTracker(PSRPeer):
             step=p.scale_step, sigma_factor=p.scale_sigma_factor, learning_rate=p.learning_rate_scale,
             model_max_area=p.scale_model_max_area, lam=p.lam, cell=cell, bgr=self._bgr, zero_end_window=False)
         self._num = self._den = self._fg_hist = self._bg_hist = None
+        self._mask_key: tuple | None = None
         self._train(image)
         return TrackResult(box=self._box(), score=float("nan"), scale=1.0)
 
@@ -124,7 +126,7 @@ class StapleTracker(PSRPeer):
         row, col = first_argmax_colmajor(response)
         centre = (self._delta - 1) / 2.0
         self.pos = self.pos + (np.array([row, col], np.float64) - centre) / self._resize
-        score = self._psr(response)
+        score = self._template_psr
         self.scale = self._scale_filter.detect(image, self.pos, self.scale)
         self._set_areas()
         self._train(image)
@@ -156,6 +158,8 @@ class StapleTracker(PSRPeer):
         xtf = self._features_f(self._patch(image, self._bg, self._norm_bg))
         resp_f = np.einsum("chw,chw->hw", np.conj(self._num), xtf) / (self._den + self.params.lam)
         resp = sfft.irfft2(resp_f, s=self._cells, workers=1)
+        # the score: the merged map is smoothed by the histogram term, its PSR tells a lost target less well
+        self._template_psr = self._psr(np.fft.fftshift(resp))
         # The odd-sized square of whole-cell displacements that fits the scored area, centred on zero ...
         side = 2 * ((self._delta // self.params.cell_size - 1) // 2) + 1
         half = side // 2
@@ -189,7 +193,13 @@ class StapleTracker(PSRPeer):
         return box_sum / (mh * mw)
 
     def _masks(self) -> tuple[np.ndarray, np.ndarray]:
-        """Background (outside the target) and foreground (inner part) masks on the normalised window."""
+        """Background (outside the target) and foreground (inner part) masks on the normalised window.
+
+        They change only when the scale moves the areas: the last pair is reused.
+        """
+        key = (tuple(self._bg), tuple(self._fg), tuple(self._target))
+        if key == self._mask_key:
+            return self._mask_pair
         bg_h, bg_w = (int(v) for v in self._bg)
         out = (int(self._norm_bg[1]), int(self._norm_bg[0]))
         masks = []
@@ -198,7 +208,8 @@ class StapleTracker(PSRPeer):
             mask = np.full((bg_h, bg_w), 0 if inside else 1, np.uint8)
             mask[pad[0]:bg_h - pad[0], pad[1]:bg_w - pad[1]] = 1 if inside else 0
             masks.append(cv2.resize(mask, out, interpolation=cv2.INTER_NEAREST).astype(bool))
-        return masks[0], masks[1]
+        self._mask_key, self._mask_pair = key, (masks[0], masks[1])
+        return self._mask_pair
 
     def _train(self, image: np.ndarray) -> None:
         """Update the filter, the colour histograms and the scale filter at ``pos`` (replace on the first call)."""

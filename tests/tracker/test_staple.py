@@ -10,7 +10,7 @@ from .synthetic import centre_errors, moving_target_sequence, run_sequence
 
 @pytest.mark.parametrize("merge_factor", [0.0, 1.0])
 def test_each_learner_alone_finds_the_patch(merge_factor):
-    # 0: the correlation filter alone; 1: the colour histograms alone (the target's colours differ from the background's)
+    # 0: the correlation filter alone; 1: the colour histograms alone (the target's colours are not the background's)
     frames, gt = moving_target_sequence(start_xy=(150.0, 90.0))
     results = run_sequence(StapleTracker(StapleParams(merge_factor=merge_factor)), frames, gt[0])
     assert centre_errors(np.array([r.box for r in results]), gt).max() < (1.5 if merge_factor == 0.0 else 4.0)

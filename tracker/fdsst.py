@@ -2,8 +2,8 @@
 
 A multi-channel correlation filter on gray + HOG for translation and a
 separate one-dimensional filter for scale (:class:`tracker.scale.FastScaleFilter`).
-The fast variant compresses the translation features by PCA of the learnt
-template (28 -> 18 channels), samples 17 scales and interpolates the
+The fast variant compresses the translation features (fHOG and gray, 32
+channels) by PCA of the learnt template to 18, samples 17 scales and interpolates the
 response onto 33, and interpolates the translation response from cells to
 pixels.
 """
@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import fft as sfft
 
-from .features import DSST_CHANNELS, dsst_extractor
+from .features import dsst_extractor
 from .frames import centred_box
 from .patches import extract_patch
 from .peak import first_argmax_colmajor, round_half_away
@@ -34,7 +34,7 @@ class FDSSTParams:
     output_sigma_factor: float = 1.0 / 16.0  # label sigma = this * sqrt(cells(w) * cells(h)), cells
     lam: float = 1e-2  # regulariser of both filters, unitless
     learning_rate: float = 0.025  # template and denominator update rate of both filters, unitless
-    num_compressed_dim: int = 18  # translation channels kept by the PCA (of 28)
+    num_compressed_dim: int = 18  # translation channels kept by the PCA (of 32: fHOG's 31 and gray)
     cell_size: int = 4  # feature cell side, px
     interpolate_response: bool = True  # upsample the translation response to pixels (else whole cells)
     translation_model_max_area: float = math.inf  # cap on the target area the filter is learnt at, px^2
@@ -51,7 +51,7 @@ class FDSSTParams:
     def __post_init__(self) -> None:
         checks = {"padding": self.padding >= 0, "lam": self.lam > 0, "learning_rate": 0 < self.learning_rate <= 1,
                   "output_sigma_factor": self.output_sigma_factor > 0,
-                  "num_compressed_dim": 1 <= self.num_compressed_dim <= DSST_CHANNELS,
+                  "num_compressed_dim": 1 <= self.num_compressed_dim <= 32,
                   "cell_size": self.cell_size >= 1, "translation_model_max_area": self.translation_model_max_area > 0,
                   "number_of_scales": 1 <= self.number_of_scales <= self.number_of_interp_scales,
                   "scale_step": self.scale_step > 1, "scale_sigma_factor": self.scale_sigma_factor > 0,
@@ -126,10 +126,10 @@ class FDSSTTracker(PSRPeer):
 
     # ----------------------------------------------------------------- helpers
     def _sample(self, image: np.ndarray) -> np.ndarray:
-        """Gray + 27 HOG channels of the window at ``pos`` and ``scale``, shape (28, h, w), float32 (reused)."""
+        """Gray + 31 fHOG channels of the window at ``pos`` and ``scale``, shape (32, h, w), float32 (reused)."""
         size = tuple(int(math.floor(v * self.scale)) for v in self._sample_hw)
         patch = extract_patch(image, self.pos, size, self._sample_hw)
-        return self._extractor.compute(patch, self._buf, bgr=self._bgr)[:DSST_CHANNELS]
+        return self._extractor.compute(patch, self._buf, bgr=self._bgr)
 
     def _project(self, features: np.ndarray) -> np.ndarray:
         """PCA-compressed, cosine-windowed features, shape (k, h, w), float32 (as the paper's code)."""
@@ -151,7 +151,7 @@ class FDSSTTracker(PSRPeer):
         self._template = xl.copy() if first else (1 - lr) * self._template + lr * xl
         data = self._template.reshape(xl.shape[0], -1).astype(np.float64)
         basis = np.linalg.svd(data @ data.T)[0]
-        self._projection = np.ascontiguousarray(basis[:, :p.num_compressed_dim], np.float32)  # (28, k)
+        self._projection = np.ascontiguousarray(basis[:, :p.num_compressed_dim], np.float32)  # (32, k)
         self._num = self._yf * np.conj(sfft.rfft2(self._project(self._template), workers=1))
         xlf = sfft.rfft2(self._project(xl), workers=1)
         den = np.sum(xlf.real**2 + xlf.imag**2, axis=0)

@@ -15,7 +15,7 @@ from .fhog import FHOG_CHANNELS, _fhog_into
 # MATLAB rgb2gray weights, as the reference uses them.
 _GRAY_R, _GRAY_G, _GRAY_B = 0.298936021293775, 0.587043074451121, 0.114020904255103
 _CN_CHANNELS = 10
-# DSST's feature (also fDSST's and Staple's): gray, then fHOG's 27 orientation channels; the 4 texture channels
+# DSST's feature (Staple's too): gray, then fHOG's 27 orientation channels; the 4 texture channels
 # that follow them in a gray + fHOG block are left out.
 DSST_CHANNELS = 1 + 27
 

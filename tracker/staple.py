@@ -161,7 +161,7 @@ class StapleTracker(PSRPeer):
         # the score: the merged map is smoothed by the histogram term, its PSR tells a lost target less well
         self._template_psr = self._psr(np.fft.fftshift(resp))
         # The odd-sized square of whole-cell displacements that fits the scored area, centred on zero ...
-        side = 2 * ((self._delta // self.params.cell_size - 1) // 2) + 1
+        side = max(2 * ((self._delta // self.params.cell_size - 1) // 2) + 1, 1)
         half = side // 2
         rows = np.arange(-half, half + 1) % self._cells[0]
         cols = np.arange(-half, half + 1) % self._cells[1]

@@ -85,3 +85,12 @@ def test_translated_patch_is_found_to_the_pixel(name, velocity):
     frames, gt = moving_target_sequence(start_xy=(150.0, 90.0), velocity_xy=velocity)
     results = run_sequence(create_tracker(name), frames, gt[0])
     assert centre_errors(np.array([r.box for r in results]), gt).max() < 1.5
+
+
+@pytest.mark.parametrize("name", sorted(CHANGES))
+def test_target_drifting_out_of_frame_keeps_finite_boxes(name):
+    frames, gt = moving_target_sequence(n_frames=40, start_xy=(240.0, 100.0), velocity_xy=(2.0, 0.0))
+    boxes = np.array([r.box for r in run_sequence(create_tracker(name), frames, gt[0])])
+    assert np.all(np.isfinite(boxes))
+    inside = gt[:, 0] + gt[:, 2] - 1 <= 320  # fully visible frames
+    assert centre_errors(boxes[inside], gt[inside]).max() < 4.0

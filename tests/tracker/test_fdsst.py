@@ -27,9 +27,9 @@ def test_first_frame_filters_minimise_their_objectives():
     for step in (1e-3, 1e-1):
         noise = rng.standard_normal(g.shape) + 1j * rng.standard_normal(g.shape)
         assert _ridge(g + step * np.abs(g).max() * noise, xf, tracker._yf, p.lam) > best
-    # the PCA basis is orthonormal and keeps num_compressed_dim of the 28 channels
+    # the PCA basis is orthonormal and keeps num_compressed_dim of the 32 channels
     proj = tracker._projection.astype(np.float64)
-    assert proj.shape == (28, p.num_compressed_dim)
+    assert proj.shape == (32, p.num_compressed_dim)
     np.testing.assert_allclose(proj.T @ proj, np.eye(p.num_compressed_dim), atol=1e-5)
     # scale: the same closed form along the scale axis, in the QR-compressed space
     sf = tracker._scale_filter

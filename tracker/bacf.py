@@ -90,18 +90,13 @@ def bacf_region(target_hw: np.ndarray, p: BACFParams) -> SearchRegion:
 class BACFTracker(ScaleSearchTracker):
     """Background-aware correlation filter on fHOG, with the translation filter's 5-scale search.
 
-    Parameters
-    ----------
-    params : BACFParams
-    cn_table : ignored
-        BACF uses no Color Names (accepted so that every built-in is built alike).
-    name : str
-        Registry name, reported in results.
+    Built as every :class:`tracker.peers.PSRPeer` (``params``: :class:`BACFParams`;
+    BACF uses no Color Names).
     """
 
-    def __init__(self, params: BACFParams = BACFParams(), cn_table=None, name: str = "bacf") -> None:
-        super().__init__(params, name)
-        self.features = ["fhog"]
+    params_class = BACFParams
+    default_name = "bacf"
+    feature_names = ("fhog",)
 
     def _region(self, target_hw: np.ndarray) -> SearchRegion:
         return bacf_region(target_hw, self.params)

@@ -152,23 +152,6 @@ def subcell_peak_scored(response: np.ndarray, ky: np.ndarray, kx: np.ndarray,
     return dy, dx, score
 
 
-def gaussian_label(freqs: np.ndarray, sigma: float) -> np.ndarray:
-    """The desired response: a Gaussian of ``sigma`` cells with its peak at index (0, 0).
-
-    Parameters
-    ----------
-    freqs : ndarray, shape (n,)
-        :func:`signed_frequencies` of the side n.
-    sigma : float
-        Standard deviation in cells.
-
-    Returns
-    -------
-    ndarray, shape (n, n), float64
-    """
-    return np.exp(-0.5 * (freqs[:, None] ** 2 + freqs[None, :] ** 2) / sigma**2)
-
-
 def shifted_response(response: np.ndarray) -> np.ndarray:
     """The reference's R_k[Δτ]: fftshift, then circshift by (peak + 1 - round(N/2)).
 

@@ -11,6 +11,7 @@ from scipy import fft as sfft
 from .features import FeatureExtractor
 from .patches import extract_patch
 from .peak import round_half_away
+from .windows import hann_2d
 
 
 @dataclass(frozen=True)
@@ -84,11 +85,6 @@ def region_by_pixels(target_hw, search_area_scale: float, min_area: float, max_a
                         cell=cell)
 
 
-def cosine_window(n: int) -> np.ndarray:
-    """The separable Hann window over an (n, n) feature map, float32."""
-    return (np.hanning(n)[:, None] * np.hanning(n)[None, :]).astype(np.float32)
-
-
 class WindowedSampler:
     """Square patches of the frame as cosine-windowed feature spectra.
 
@@ -105,7 +101,7 @@ class WindowedSampler:
         self._extractor = extractor
         self.sample_side = sample_side
         self.features = extractor.allocate(sample_side)  # (D, n, n) float32, overwritten per sample
-        self.window = cosine_window(self.features.shape[1])
+        self.window = hann_2d(self.features.shape[1:], zero_ends=True)
         self._bgr = bgr
 
     @property

@@ -13,14 +13,15 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import fft as sfft
 
-from .confidence import ramp
 from .features import FeatureExtractor, FeatureLayout
-from .frames import FrameGuard, box_around, first_frame, working_image
-from .peak import gaussian_label, psrm, round_half_away, signed_frequencies, subcell_peak_scored
+from .frames import box_around
+from .peak import round_half_away, signed_frequencies, subcell_peak_scored
+from .peers import PSRPeer
 from .result import TrackResult
 from .samples import SearchRegion, WindowedSampler
 from .scale import scale_factor_bounds
 from .solver import PaperSolver, SolverSetup
+from .windows import gaussian_label
 
 
 @dataclass(frozen=True)
@@ -99,7 +100,7 @@ def scale_search_checks(p) -> dict[str, bool]:
     }
 
 
-class ScaleSearchTracker:
+class ScaleSearchTracker(PSRPeer):
     """The loop BACF and STRCF share: scale search, then one ADMM solve of :class:`PaperSolver` per frame.
 
     Subclasses give the search region, the features, the solver set-up, how
@@ -111,15 +112,6 @@ class ScaleSearchTracker:
     The score is the response's peak-to-sidelobe ratio (PSR, of the chosen
     scale); :meth:`confidence` ramps it onto [0, 1].
     """
-
-    confidence_is_evidence = True  # a high PSR is a sharp, single peak: evidence of the target
-    deterministic = True
-
-    def __init__(self, params, name: str) -> None:
-        self.params = params
-        self.name = name
-        self.diagnostics = False  # nothing extra to log
-        self._guard = FrameGuard()
 
     # hooks ------------------------------------------------------------------
     def _region(self, target_hw: np.ndarray) -> SearchRegion:
@@ -145,15 +137,10 @@ class ScaleSearchTracker:
         return None
 
     # the protocol ---------------------------------------------------------------
-    def confidence(self, score: float) -> float:
-        """The PSR ``score`` on the 0-1 scale: linear from ``confidence_psr_floor`` to ``confidence_psr_full``."""
-        p = self.params
-        return ramp(score, p.confidence_psr_floor, p.confidence_psr_full)
-
     def initialize(self, frame: np.ndarray, box) -> TrackResult:
         """Start tracking ``box`` (x, y, w, h, 1-based) in ``frame`` (uint8 BGR or gray)."""
         p = self.params
-        image, self._is_color, self.pos, target_hw = first_frame(self._guard, frame, box)
+        image, target_hw = self._start(frame, box)
         region = self._region(target_hw)
         self.region = region
         self.scale = self._scale0 = region.scale
@@ -161,7 +148,7 @@ class ScaleSearchTracker:
         self.features = layout.names
         self._sampler = WindowedSampler(FeatureExtractor(layout, table, region.cell), region.sample_side,
                                         self._is_color)
-        label = gaussian_label(signed_frequencies(region.cells), region.label_sigma * p.output_sigma_factor)
+        label = gaussian_label((region.cells, region.cells), region.label_sigma * p.output_sigma_factor)
         self._solver = PaperSolver(self._setup(region, label), layout.channels)
         self._search = ScaleSearch(self._sampler, n_scales=p.number_of_scales, step=p.scale_step,
                                    frame_hw=image.shape[:2], region=region, newton_iterations=p.newton_iterations)
@@ -176,13 +163,13 @@ class ScaleSearchTracker:
         A colour frame is read in place (not copied): it must not change until
         this call returns.
         """
-        image = working_image(self._guard.check(frame), self._is_color)
+        image = self._next(frame)
         sample_pos = np.array([round_half_away(v) for v in self.pos])
         found = self._search.detect(self._filter, image, sample_pos, self.scale)
         self.pos = sample_pos + self._translation(found.shift_px)
         self.scale = found.scale
         centred = np.fft.fftshift(found.response)
-        score = psrm(centred, self.params.psr_main_lobe_rate, 0.0)
+        score = self._psr(centred)
         self._train(image)
         return TrackResult(box=self._box(), score=float(score), response=centred.astype(np.float32),
                            scale=float(self.scale / self._scale0))

@@ -70,17 +70,21 @@ class STRCFTracker(ScaleSearchTracker):
 
     Parameters
     ----------
-    params : STRCFParams
+    params : STRCFParams, optional
     cn_table : ndarray, path, "auto" or None
         Color Names table (see :func:`tracker.cpcf.resolve_cn_table`).
-    name : str
-        Registry name, reported in results.
+    name : str, optional
+        Registry name, reported in results (default "strcf").
     """
 
-    def __init__(self, params: STRCFParams = STRCFParams(), cn_table="auto", name: str = "strcf") -> None:
-        super().__init__(params, name)
-        self._cn_table = resolve_cn_table(cn_table) if params.use_color_names else None
-        self.features = FeatureLayout(gray=params.use_gray, fhog=params.use_fhog,
+    params_class = STRCFParams
+    default_name = "strcf"
+
+    def __init__(self, params: STRCFParams | None = None, cn_table="auto", name: str | None = None) -> None:
+        super().__init__(params, name=name)
+        p = self.params
+        self._cn_table = resolve_cn_table(cn_table) if p.use_color_names else None
+        self.features = FeatureLayout(gray=p.use_gray, fhog=p.use_fhog,
                                       color_names=self._cn_table is not None).names
 
     def _region(self, target_hw: np.ndarray) -> SearchRegion:

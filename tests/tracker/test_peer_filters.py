@@ -1,22 +1,19 @@
-"""BACF and STRCF as trackers: translation, scale, determinism, confidence, registry."""
+"""BACF and STRCF as trackers: translation, scale, determinism, confidence (registry: test_cf_peers.py)."""
 
 import numpy as np
 import pytest
 
 from tracker import create_tracker
 from tracker.confidence import confidence_of
-from tracker.errors import TrackerUnavailableError
-from tracker.params import CPCFParams
-from tracker.specs import resolve
 
-from .synthetic import centre_errors, growing_target_sequence, moving_target_sequence, shifted_pair
+from .synthetic import centre_errors, growing_target_sequence, moving_target_sequence, run_sequence, shifted_pair
 
 PEERS = ["bacf", "strcf"]
 
 
 def _track(name, frames, box):
     tracker = create_tracker(name, cn_table=None)
-    return tracker, [tracker.initialize(frames[0], box)] + [tracker.update(f) for f in frames[1:]]
+    return tracker, run_sequence(tracker, frames, box)
 
 
 @pytest.mark.parametrize("name", PEERS)
@@ -72,9 +69,3 @@ def test_gray_frames(name):
     assert "cn" not in tracker.features
     assert centre_errors(np.array([r.box for r in results]), gt).max() < 4.0
 
-
-@pytest.mark.parametrize("name", PEERS)
-def test_registered_built_in(name):
-    assert resolve(name).kind == "built-in"
-    with pytest.raises(TrackerUnavailableError, match="takes"):
-        create_tracker(name, params=CPCFParams())

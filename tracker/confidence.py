@@ -30,7 +30,10 @@ tracker                                confidence                               
 CPCF family (cpcf*, srdcf)             PSRM, linear from ``CPCFParams.confidence_``  yes
                                        ``psrm_floor`` (2) to ``_full`` (10)
 nanotrack                              Siamese score, linear from 0.90 to 0.99       yes
-OpenCV peers (csrt, kcf)               found 1, lost 0                               no
+kcf, fdsst, staple, bacf, strcf       PSR, linear from the params' ``confidence_``  yes
+                                       ``psr_floor`` to ``_full``
+OpenCV peers (csrt_opencv,             found 1, lost 0                               no
+kcf_opencv)
 mil (OpenCV's, in                      found, and then the box's appearance (colour  no
 ``tracker.appearance``)                and template similarity to the first frame),
                                        linear from 0.25 to 0.6

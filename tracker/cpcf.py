@@ -14,12 +14,13 @@ from .confidence import ramp
 from .features import FeatureExtractor, FeatureLayout
 from .frames import FrameGuard, box_around, first_frame, working_image
 from .params import CPCFParams
-from .peak import (centred_response, gaussian_label, psrm, round_half_away, shifted_response, signed_frequencies,
+from .peak import (centred_response, psrm, round_half_away, shifted_response, signed_frequencies,
                    subcell_peak)
 from .result import TrackResult
 from .samples import WindowedSampler, region_by_pixels
 from .scale import ScaleFilter
 from .solver import PaperSolver, ReferenceSolver, box_window, make_setup
+from .windows import gaussian_label
 
 _CN_MISSING_WARNED = False
 
@@ -110,7 +111,7 @@ class CPCFTracker:
         freqs = signed_frequencies(n)
         self._ky = freqs
         self._kx = freqs
-        label = gaussian_label(freqs, region.label_sigma * p.output_sigma_factor)
+        label = gaussian_label((n, n), region.label_sigma * p.output_sigma_factor)
         reg = box_window(n, region.box_cells, p.reg_window_min, p.reg_window_max)
         setup = make_setup(label, reg, p.gamma, p.admm_mu_init, p.admm_mu_scale, p.admm_mu_max, p.admm_iterations)
         solver_cls = ReferenceSolver if p.variant == "reference" else PaperSolver

@@ -8,14 +8,17 @@ This is the one list of built-in names. Everything that takes a tracker
 
 from __future__ import annotations
 
-from .bacf import BACFParams, BACFTracker
+from .appearance import AppearanceConfidence
+from .bacf import BACFTracker
 from .cpcf import CPCFTracker
 from .errors import TrackerUnavailableError
-from .appearance import AppearanceConfidence
+from .fdsst import FDSSTTracker
+from .kcf import KCFTracker
 from .nanotrack import FETCH_COMMAND, NanoTracker, find_weights, nanotrack_available
 from .opencv_peers import OPENCV_TRACKERS, OpenCVTracker, opencv_available
 from .params import CPCFParams, srdcf_params
-from .strcf import STRCFParams, STRCFTracker
+from .staple import StapleTracker
+from .strcf import STRCFTracker
 
 # The variant behind plain "cpcf": the one that measured better on UAV123 (see README).
 DEFAULT_CPCF_VARIANT = "reference"
@@ -27,10 +30,13 @@ CPCF_FAMILY = {
     "srdcf": lambda: srdcf_params(CPCFParams(variant=DEFAULT_CPCF_VARIANT)),
 }
 
-# The seed paper's peers, built in (issue 28): name -> (tracker class, its parameter class).
-PEER_FILTERS = {
-    "bacf": (BACFTracker, BACFParams),
-    "strcf": (STRCFTracker, STRCFParams),
+# The seed paper's correlation-filter peers, built in: name -> tracker class (``params_class`` names its parameters).
+CF_PEERS = {
+    "kcf": KCFTracker,
+    "fdsst": FDSSTTracker,
+    "staple": StapleTracker,
+    "bacf": BACFTracker,
+    "strcf": STRCFTracker,
 }
 
 NANOTRACK = "nanotrack"
@@ -38,18 +44,21 @@ NANOTRACK = "nanotrack"
 # found/lost trackers whose box can leave the target while they say found: wrapped in an appearance check
 APPEARANCE_CHECKED = ("mil",)
 
-TRACKER_NAMES = tuple(CPCF_FAMILY) + tuple(PEER_FILTERS) + (NANOTRACK,) + tuple(OPENCV_TRACKERS)
+TRACKER_NAMES = tuple(CPCF_FAMILY) + tuple(CF_PEERS) + (NANOTRACK,) + tuple(OPENCV_TRACKERS)
 
 DESCRIPTIONS = {
     "cpcf": f"CPCF ({DEFAULT_CPCF_VARIANT} variant): consistency-pursued correlation filter",
     "cpcf_reference": "CPCF, the reference implementation's label and update rules",
     "cpcf_paper": "CPCF as the paper writes it",
     "srdcf": "SRDCF-style baseline: CPCF without the consistency term",
+    "kcf": "KCF (Henriques et al. 2015): kernelized correlation filter, HOG and a Gaussian kernel",
+    "fdsst": "fDSST (Danelljan et al. 2017): PCA-compressed HOG filter, 17 scales interpolated to 33",
+    "staple": "Staple (Bertinetto et al. 2016): HOG correlation filter merged with a colour-histogram score",
     "bacf": "BACF (ICCV 2017): background-aware correlation filter, fHOG, 5-scale search",
     "strcf": "STRCF (CVPR 2018): spatial-temporal regularised correlation filter, gray + fHOG + CN",
     "nanotrack": "NanoTrack v2 Siamese tracker (OpenCV DNN)",
-    "csrt": "OpenCV CSRT (discriminative correlation filter with channel reliability)",
-    "kcf": "OpenCV KCF (kernelized correlation filter)",
+    "csrt_opencv": "OpenCV CSRT (discriminative correlation filter with channel reliability; contrib build)",
+    "kcf_opencv": "OpenCV KCF (kernelized correlation filter; contrib build)",
     "mil": "OpenCV MIL (multiple-instance learning; not repeatable), confidence from an appearance check",
 }
 
@@ -57,10 +66,10 @@ DESCRIPTIONS = {
 def unavailable_reason(name: str) -> str | None:
     """Why built-in ``name`` cannot be built here (None if it can), without building it.
 
-    NanoTrack needs ``cv2.TrackerNano`` and its weights; CSRT and KCF need
-    OpenCV's contrib build.
+    NanoTrack needs ``cv2.TrackerNano`` and its weights; ``csrt_opencv`` and
+    ``kcf_opencv`` need OpenCV's contrib build.
     """
-    if name in CPCF_FAMILY or name in PEER_FILTERS:
+    if name in CPCF_FAMILY or name in CF_PEERS:
         return None
     if name == NANOTRACK:
         if not nanotrack_available():
@@ -82,7 +91,7 @@ def available_trackers() -> list[str]:
     it is built; :func:`unavailable_reason` checks them too.
     """
     return [n for n in TRACKER_NAMES
-            if n in CPCF_FAMILY or n in PEER_FILTERS or (n == NANOTRACK and nanotrack_available()) or opencv_available(n)]
+            if n in CPCF_FAMILY or n in CF_PEERS or (n == NANOTRACK and nanotrack_available()) or opencv_available(n)]
 
 
 def default_params(name: str) -> CPCFParams:
@@ -99,26 +108,27 @@ def create_tracker(name: str, params: CPCFParams | None = None, cn_table="auto")
     ----------
     name : str
         One of :data:`TRACKER_NAMES`.
-    params : CPCFParams, BACFParams or STRCFParams, optional
-        Overrides the defaults of a CPCF-family tracker or a peer filter.
+    params : CPCFParams or a peer's params (e.g. KCFParams), optional
+        Overrides the defaults of a CPCF-family tracker or of a
+        :data:`CF_PEERS` tracker (its own parameter class).
     cn_table : ndarray, path, "auto" or None
         Color Names table for CPCF-family trackers and STRCF.
 
     Raises
     ------
     TrackerUnavailableError
-        Unknown name, or an OpenCV tracker the installed cv2 lacks (the
+        Unknown name, params for a tracker that takes none, or an OpenCV tracker the installed cv2 lacks (the
         message names the package to install).
     AssetError
         NanoTrack's weights are absent (and not downloadable) or corrupt.
     """
     if name in CPCF_FAMILY:
         return CPCFTracker(params or CPCF_FAMILY[name](), cn_table=cn_table, name=name)
-    if name in PEER_FILTERS:
-        cls, params_cls = PEER_FILTERS[name]
-        if params is not None and not isinstance(params, params_cls):
-            raise TrackerUnavailableError(f"{name!r} takes {params_cls.__name__}, not {type(params).__name__}")
-        return cls(params or params_cls(), cn_table=cn_table, name=name)
+    if name in CF_PEERS:
+        cls = CF_PEERS[name]
+        if params is not None and not isinstance(params, cls.params_class):
+            raise TrackerUnavailableError(f"{name!r} takes {cls.params_class.__name__}, not {type(params).__name__}")
+        return cls(params, cn_table=cn_table, name=name)
     if params is not None and (name == NANOTRACK or name in OPENCV_TRACKERS):
         raise TrackerUnavailableError(f"{name!r} takes no CPCFParams")
     if name == NANOTRACK:

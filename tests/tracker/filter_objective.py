@@ -10,7 +10,7 @@ box, which holds f to 0 there as tightly.
 
 import numpy as np
 
-from tracker.peak import gaussian_label, signed_frequencies
+from tracker.windows import gaussian_label
 from tracker.solver import box_window
 
 
@@ -18,7 +18,7 @@ def problem(seed=0, d=3, n=12, box=(4, 3)):
     """Random features (D, n, n) float32, their rfft2 (complex64), the label (n, n) and the 0/1 box mask."""
     rng = np.random.default_rng(seed)
     x = rng.standard_normal((d, n, n)).astype(np.float32)
-    return x, np.fft.rfft2(x).astype(np.complex64), gaussian_label(signed_frequencies(n), 1.0), \
+    return x, np.fft.rfft2(x).astype(np.complex64), gaussian_label((n, n), 1.0), \
         box_window(n, box, 1.0, 0.0)
 
 

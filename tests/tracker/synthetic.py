@@ -98,3 +98,8 @@ def shifted_pair(shift_yx=(3.0, -2.0), frame_hw=(240, 320), target_hw=(36, 30), 
         frames.append(img)
         boxes.append((x0 + 1.0, y0 + 1.0, float(target_hw[1]), float(target_hw[0])))
     return frames, np.asarray(boxes)
+
+
+def run_sequence(tracker, frames, box) -> list:
+    """``tracker``'s TrackResults over ``frames``, initialised on the first with ``box``."""
+    return [tracker.initialize(frames[0], box)] + [tracker.update(f) for f in frames[1:]]

@@ -44,9 +44,10 @@ def test_load_rejects_wrong_shape(tmp_path):
 
 
 def test_registry_names():
-    assert TRACKER_NAMES == ("cpcf", "cpcf_reference", "cpcf_paper", "srdcf", "bacf", "strcf", "nanotrack", "csrt", "kcf",
-                             "mil")
-    assert {"cpcf", "cpcf_reference", "cpcf_paper", "srdcf", "bacf", "strcf", "nanotrack", "mil"} <= set(available_trackers())
+    assert TRACKER_NAMES == ("cpcf", "cpcf_reference", "cpcf_paper", "srdcf", "kcf", "fdsst", "staple", "bacf", "strcf",
+                             "nanotrack", "csrt_opencv", "kcf_opencv", "mil")
+    assert {"cpcf", "cpcf_reference", "cpcf_paper", "srdcf", "kcf", "fdsst", "staple", "bacf", "strcf", "nanotrack",
+            "mil"} <= set(available_trackers())
 
 
 @pytest.fixture

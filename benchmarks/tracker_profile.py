@@ -76,8 +76,7 @@ class StageClock:
 def instrument(clock: StageClock) -> None:
     """Replace the tracker's internal call sites by timed wrappers (process-wide)."""
     cpcf.extract_patch = clock.wrap("trans.crop+resize", cpcf.extract_patch)
-    scale.extract_patch = clock.wrap("scale.crop+resize", scale.extract_patch)
-    scale.resize_auto = clock.wrap("scale.crop+resize", scale.resize_auto)
+    scale.crop_resize_batch = clock.wrap("scale.crop+resize", scale.crop_resize_batch)
     scale.fhog_batch = clock.wrap("scale.fhog", scale.fhog_batch)
     FeatureExtractor.compute = clock.wrap("trans.features", FeatureExtractor.compute)
     T = cpcf.CPCFTracker

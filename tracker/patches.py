@@ -6,6 +6,10 @@ import math
 
 import cv2
 import numpy as np
+from numba import njit
+
+# OpenCV takes its integer-ratio area path when both ratios lie this close to an integer.
+_DBL_EPSILON = 2.220446049250313e-16
 
 
 def extract_patch(image: np.ndarray, pos_yx: tuple[float, float], size_hw: tuple[int, int],
@@ -32,6 +36,11 @@ def extract_patch(image: np.ndarray, pos_yx: tuple[float, float], size_hw: tuple
     img_h, img_w = image.shape[:2]
     r0 = math.floor(pos_yx[0]) - h // 2
     c0 = math.floor(pos_yx[1]) - w // 2
+    if image.ndim == 3 and area_kernel_applies((h, w), out_hw):
+        # Area averaging straight from the frame, with clamped indices: no bordered copy.
+        out = np.empty((int(out_hw[0]), int(out_hw[1]), image.shape[2]), np.uint8)
+        _area_resize_into(image, r0, c0, h, w, out)
+        return out
     r1, c1 = r0 + h, c0 + w
     top, left = max(0, -r0), max(0, -c0)
     bottom, right = max(0, r1 - img_h), max(0, c1 - img_w)
@@ -73,4 +82,157 @@ def resize_auto(patch: np.ndarray, out_hw: tuple[int, int]) -> np.ndarray:
     out = cv2.resize(patch, (ow, oh), interpolation=interp)
     if out.ndim == 2:
         out = out[:, :, None]
+    return out
+
+
+def area_kernel_applies(size_hw: tuple[int, int], out_hw: tuple[int, int]) -> bool:
+    """Whether :func:`resize_auto` of an ``size_hw`` patch to ``out_hw`` is OpenCV's general area path.
+
+    That is: the rule picks area averaging, neither axis grows, and the ratios
+    are not both integers (OpenCV has a separate path for those). On this path
+    :func:`_area_resize_into` gives OpenCV's bytes.
+    """
+    h, w = int(size_hw[0]), int(size_hw[1])
+    oh, ow = int(out_hw[0]), int(out_hw[1])
+    if ow > h or oh > h or ow > w or (oh == h and ow == w):
+        return False
+    scale_y, scale_x = 1.0 / (oh / h), 1.0 / (ow / w)
+    return not (abs(scale_x - round(scale_x)) < _DBL_EPSILON and abs(scale_y - round(scale_y)) < _DBL_EPSILON)
+
+
+# OpenCV's general INTER_AREA resize, reproduced operation for operation in float32 (its bytes,
+# tested), reading the frame through clamped indices so that no bordered copy is made. Each
+# destination pixel is a weighted sum of the source pixels its footprint covers: along a row first
+# (per source row, over the columns in order), then down the column over the source rows in order.
+
+@njit(cache=True)
+def _area_table(src_len, dst_len, origin, last):
+    """Footprints along one axis: per destination index, its source indices and weights.
+
+    Returns ``starts`` (dst_len + 1,): entries ``starts[d]:starts[d + 1]`` belong to destination ``d``;
+    ``index`` (clamped to 0..last after adding ``origin``) and ``weight`` (float32) per entry.
+    """
+    scale = 1.0 / (dst_len / src_len)
+    starts = np.zeros(dst_len + 1, np.int64)
+    index = np.empty(2 * src_len + 2, np.int64)
+    weight = np.empty(2 * src_len + 2, np.float32)
+    k = 0
+    for d in range(dst_len):
+        f1 = d * scale
+        f2 = f1 + scale
+        cell = min(scale, src_len - f1)
+        s1 = math.ceil(f1)
+        s2 = min(math.floor(f2), src_len - 1)
+        s1 = min(s1, s2)
+        if s1 - f1 > 1e-3:
+            index[k] = min(max(origin + s1 - 1, 0), last)
+            weight[k] = np.float32((s1 - f1) / cell)
+            k += 1
+        for s in range(s1, s2):
+            index[k] = min(max(origin + s, 0), last)
+            weight[k] = np.float32(1.0 / cell)
+            k += 1
+        if f2 - s2 > 1e-3:
+            index[k] = min(max(origin + s2, 0), last)
+            weight[k] = np.float32(min(min(f2 - s2, 1.0), cell) / cell)
+            k += 1
+        starts[d + 1] = k
+    return starts, index[:k], weight[:k]
+
+
+@njit(cache=True)
+def _store_rounded(acc, out_row):
+    """uint8 of float32 sums, rounding half to even as OpenCV's saturate_cast does."""
+    for d in range(acc.shape[0]):
+        for c in range(acc.shape[1]):
+            out_row[d, c] = np.uint8(min(max(np.rint(acc[d, c]), 0.0), 255.0))
+
+
+@njit(cache=True)
+def _area_resize_into(image, r0, c0, h, w, out):
+    """Area-resize rows r0..r0+h-1, columns c0..c0+w-1 of ``image`` (indices clamped) into ``out``.
+
+    image : (H, W, C) uint8; out : (oh, ow, C) uint8 with 1 <= oh <= h, 1 <= ow <= w.
+    """
+    oh, ow, cn = out.shape
+    xs, xi, xw = _area_table(w, ow, c0, image.shape[1] - 1)
+    ys, yi, yw = _area_table(h, oh, r0, image.shape[0] - 1)
+    row = np.empty((ow, cn), np.float32)  # one source row summed over each destination's columns
+    acc = np.zeros((ow, cn), np.float32)
+    last_src = -1
+    for dy in range(oh):
+        for j in range(ys[dy], ys[dy + 1]):
+            sy = yi[j]
+            if sy != last_src:  # replicated border rows repeat the same sums
+                if cn == 3:
+                    for dx in range(ow):
+                        t0 = np.float32(0.0)
+                        t1 = np.float32(0.0)
+                        t2 = np.float32(0.0)
+                        for k in range(xs[dx], xs[dx + 1]):
+                            a = xw[k]
+                            x = xi[k]
+                            t0 = t0 + np.float32(image[sy, x, 0]) * a
+                            t1 = t1 + np.float32(image[sy, x, 1]) * a
+                            t2 = t2 + np.float32(image[sy, x, 2]) * a
+                        row[dx, 0] = t0
+                        row[dx, 1] = t1
+                        row[dx, 2] = t2
+                else:
+                    for dx in range(ow):
+                        for c in range(cn):
+                            t = np.float32(0.0)
+                            for k in range(xs[dx], xs[dx + 1]):
+                                t = t + np.float32(image[sy, xi[k], c]) * xw[k]
+                            row[dx, c] = t
+                last_src = sy
+            beta = yw[j]
+            if j == ys[dy]:
+                for dx in range(ow):
+                    for c in range(cn):
+                        acc[dx, c] = beta * row[dx, c]
+            else:
+                for dx in range(ow):
+                    for c in range(cn):
+                        acc[dx, c] = acc[dx, c] + beta * row[dx, c]
+        _store_rounded(acc, out[dy])
+
+
+@njit(cache=True)
+def _area_resize_batch(image, r0s, c0s, hs, ws, todo, out):
+    """:func:`_area_resize_into` for each ``i`` with ``todo[i]``, into ``out[i]``."""
+    for i in range(out.shape[0]):
+        if todo[i]:
+            _area_resize_into(image, r0s[i], c0s[i], hs[i], ws[i], out[i])
+
+
+def crop_resize_batch(image: np.ndarray, pos_yx: tuple[float, float], sizes_hw: np.ndarray,
+                      out: np.ndarray) -> np.ndarray:
+    """:func:`extract_patch` of one centre at several sizes, all to one output size, into ``out``.
+
+    Parameters
+    ----------
+    image : ndarray, shape (H, W, C), uint8
+    pos_yx : (float, float)
+        1-based centre (row, column), floored.
+    sizes_hw : ndarray, shape (N, 2), int
+        Patch sizes in source pixels (values below 1 count as 1).
+    out : ndarray, shape (N, out_h, out_w, C), uint8
+        Destination, returned; each entry equals ``extract_patch(image, pos_yx, sizes_hw[i], (out_h, out_w))``.
+    """
+    sizes = np.maximum(np.asarray(sizes_hw, np.int64), 1)
+    out_hw = out.shape[1:3]
+    todo = np.array([area_kernel_applies((h, w), out_hw) for h, w in sizes.tolist()], np.bool_)
+    r0s = math.floor(pos_yx[0]) - sizes[:, 0] // 2
+    c0s = math.floor(pos_yx[1]) - sizes[:, 1] // 2
+    if todo.any():
+        _area_resize_batch(image, r0s, c0s, sizes[:, 0].copy(), sizes[:, 1].copy(), todo, out)
+    img_h, img_w = image.shape[:2]
+    for s in np.flatnonzero(~todo).tolist():
+        h, w = int(sizes[s, 0]), int(sizes[s, 1])
+        r0, c0 = int(r0s[s]), int(c0s[s])
+        if r0 >= 0 and c0 >= 0 and r0 + h <= img_h and c0 + w <= img_w:
+            out[s] = resize_auto(image[r0:r0 + h, c0:c0 + w], out_hw)  # inside: no border handling
+        else:
+            out[s] = extract_patch(image, pos_yx, (h, w), out_hw)
     return out

@@ -9,7 +9,7 @@ from numba import njit
 from scipy import fft as sfft
 
 from .fhog import FHOG_CHANNELS, fhog_batch
-from .patches import extract_patch, resize_auto
+from .patches import crop_resize_batch
 
 # Scale samples need at least one 2x2 block of fHOG cells to have a norm.
 _MIN_MODEL_CELLS = 2
@@ -82,17 +82,7 @@ class ScaleFilter:
             self._patches = np.empty((n,) + self.model_hw + (image.shape[2],), np.uint8)
         # The same products as base_hw * (scale * factor) one scale at a time.
         sizes = np.floor(self.base_hw[None, :] * (scale * self.factors)[:, None]).astype(np.int64)
-        img_h, img_w = image.shape[:2]
-        row0, col0 = math.floor(pos_yx[0]), math.floor(pos_yx[1])
-        out_hw = self.model_hw
-        for s, (h, w) in enumerate(sizes.tolist()):
-            h, w = max(h, 1), max(w, 1)
-            r0, c0 = row0 - h // 2, col0 - w // 2
-            if r0 >= 0 and c0 >= 0 and r0 + h <= img_h and c0 + w <= img_w:
-                # Inside the frame (the common case): crop and resize without extract_patch's checks.
-                self._patches[s] = resize_auto(image[r0:r0 + h, c0:c0 + w], out_hw)
-            else:
-                self._patches[s] = extract_patch(image, pos_yx, (h, w), out_hw)
+        crop_resize_batch(image, pos_yx, sizes, self._patches)
         fhog_batch(self._patches, self._cell, self._hog, self._bgr)
         np.multiply(self._hog.reshape(n, -1), self._window[:, None], out=self._xs)
         self._last_key, self._last_xsf = key, sfft.fft(self._xs, axis=0, workers=1)

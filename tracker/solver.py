@@ -133,6 +133,50 @@ def _filter_step_into(p, f, u, inv_mu, out):
         out[i] = p[i] * inv_mu + f[i] - u[i] * inv_mu
 
 
+@njit(cache=True)
+def _closed_form_weight(sxx, label_f, label_sq, m, mu0, gamma, gamma_area, h_k, area, out):
+    """The reference's per-frequency weight q, Hermitian part, on the half spectrum, in one pass.
+
+    With A = mu0 / (1 + gamma M^2) (A = mu0 where ``m`` is empty, M = 0) and the numerator
+    label_f + gamma T (h_k label_f^2) M (label_f without M), q = numer A / (S_xx + T A); out[i, j] is
+    float32(0.5 (q[i, j] + q[-i, -j])) for j < W//2 + 1. S_xx at a frequency past the half is that of
+    its negative, as :func:`full_from_half_symmetric` builds it; the float64 operations are numpy's,
+    in its order.
+
+    sxx : (H, Wr) float32; label_f, label_sq, m : (H, W) float64 (m may be (0, 0)); out : (H, Wr) float32.
+    """
+    h_n, wr = sxx.shape
+    w_n = label_f.shape[1]
+    with_m = m.shape[0] > 0
+    for i in range(h_n):
+        ni = (h_n - i) % h_n
+        for j in range(wr):
+            nj = (w_n - j) % w_n
+            total = 0.0
+            for side in range(2):
+                r = i if side == 0 else ni
+                c = j if side == 0 else nj
+                s = np.float64(sxx[r, c]) if c < wr else np.float64(sxx[(h_n - r) % h_n, (w_n - c) % w_n])
+                if with_m:
+                    mv = m[r, c]
+                    a = mu0 / (1.0 + gamma * mv * mv)
+                    numer = label_f[r, c] + gamma_area * (h_k * label_sq[r, c]) * mv
+                else:
+                    a = mu0
+                    numer = label_f[r, c]
+                q = numer * a / (s + area * a)
+                total = q if side == 0 else total + q
+            out[i, j] = np.float32(0.5 * total)
+
+
+@njit(cache=True)
+def _dual_and_filter_into(p, f, mu, inv_mu, out):
+    """The first multiplier u = mu (p - f) and the next filter p inv_mu + f - u inv_mu, in one pass."""
+    for i in range(p.size):
+        u = mu * (p[i] - f[i])
+        out[i] = p[i] * inv_mu + f[i] - u * inv_mu
+
+
 def _flat(a: np.ndarray) -> np.ndarray:
     """A contiguous complex64 array as flat interleaved float32 (a view)."""
     return a.view(np.float32).reshape(-1)
@@ -196,21 +240,19 @@ class ReferenceSolver:
             self._u = np.empty_like(model_xf)
             self._tmp = np.empty_like(model_xf)
             self._sxx = np.empty((h, wr), np.float32)
+            self._q = np.empty((h, wr), np.float32)
+            self._no_map = np.empty((0, 0), np.float64)
         xf_view = model_xf.view(np.float32).reshape(channels, h, 2 * wr)
         _power_sum_into(xf_view, self._sxx)
-        sxx_full = full_from_half_symmetric(self._sxx.astype(np.float64), w)
         mu0 = st.mus[0]
         if shifted_map is None or st.gamma == 0.0:
-            a = np.full((h, w), mu0)
-            numer = st.label_f
+            m = self._no_map
         else:
-            m = shifted_map.astype(np.float64)
-            a = mu0 / (1.0 + st.gamma * m * m)
-            numer = st.label_f + st.gamma * self._area * (h_k * self._label_sq) * m
-        q = numer * a / (sxx_full + self._area * a)
-        q_herm = np.ascontiguousarray(0.5 * (q + negated_index(q))[:, :wr], dtype=np.float32)
+            m = np.ascontiguousarray(shifted_map, dtype=np.float64)
+        _closed_form_weight(self._sxx, st.label_f, self._label_sq, m, float(mu0), float(st.gamma),
+                            float(st.gamma * self._area), float(h_k), self._area, self._q)
         p = self._p
-        _scale_by_real_into(xf_view, q_herm, p.view(np.float32).reshape(channels, h, 2 * wr))
+        _scale_by_real_into(xf_view, self._q, p.view(np.float32).reshape(channels, h, 2 * wr))
         # g_0 = P; then f_k = proj(mu g + u), u_k = u + mu (g - f), g_k = P/mu + f - u/mu, with u_0 = 0.
         g = p
         u = None
@@ -219,7 +261,10 @@ class ReferenceSolver:
             if k > 0:
                 g = np.empty_like(p)
                 inv = np.float32(1.0 / mu)
-                _filter_step_into(_flat(p), _flat(f), _flat(u), inv, _flat(g))
+                if u is None:  # u_1 = mu_0 (g_0 - f_1), fused with the filter step that reads it
+                    _dual_and_filter_into(_flat(p), _flat(f), np.float32(st.mus[k - 1]), inv, _flat(g))
+                else:
+                    _filter_step_into(_flat(p), _flat(f), _flat(u), inv, _flat(g))
             if k == last:
                 break
             mu32 = np.float32(mu)
@@ -228,6 +273,8 @@ class ReferenceSolver:
             else:
                 _scaled_plus_into(_flat(g), mu32, _flat(u), _flat(self._tmp))
             f = self._project(self._tmp, mu)
+            if k + 1 == last and u is None:
+                continue  # the fused step above computes u_1 on the fly
             if u is None:
                 u = self._u
                 _first_dual_into(_flat(g), _flat(f), mu32, _flat(u))

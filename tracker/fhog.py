@@ -83,8 +83,8 @@ def _fhog_into(image, cell, out, reverse_channels):
     lut = _ORIENT_LUT
     area = cell * cell
 
-    # Histograms cell-major, (hb, wb, 18), so each vote touches nearby memory.
-    hist = np.zeros((hb, wb, n_bins), np.float32)
+    # Histograms (hb, 18, wb): a vote touches nearby memory, and the block normalisation runs along rows.
+    hist = np.zeros((hb, n_bins, wb), np.float32)
     inv_cell = 1.0 / cell
     x_lo = np.empty(wb * cell, np.int64)
     x_w = np.empty(wb * cell, np.float32)
@@ -161,31 +161,31 @@ def _fhog_into(image, cell, out, reverse_channels):
             m_bot = yd * m
             if xb0 >= 0:
                 if has_top:
-                    hist[yb0, xb0, o] += xd1 * m_top
+                    hist[yb0, o, xb0] += xd1 * m_top
                 if has_bottom:
-                    hist[yb0 + 1, xb0, o] += xd1 * m_bot
+                    hist[yb0 + 1, o, xb0] += xd1 * m_bot
             if xb0 < wb - 1:
                 if has_top:
-                    hist[yb0, xb0 + 1, o] += xd * m_top
+                    hist[yb0, o, xb0 + 1] += xd * m_top
                 if has_bottom:
-                    hist[yb0 + 1, xb0 + 1, o] += xd * m_bot
+                    hist[yb0 + 1, o, xb0 + 1] += xd * m_bot
 
     # Border cells collect 7/8 of an interior cell's weight.
     edge = np.float32(8.0 / 7.0)
     for y in range(hb):
         for o in range(n_bins):
-            hist[y, 0, o] *= edge
-            hist[y, wb - 1, o] *= edge
+            hist[y, o, 0] *= edge
+            hist[y, o, wb - 1] *= edge
     for x in range(wb):
         for o in range(n_bins):
-            hist[0, x, o] *= edge
-            hist[hb - 1, x, o] *= edge
+            hist[0, o, x] *= edge
+            hist[hb - 1, o, x] *= edge
 
     energy = np.zeros((hb, wb), np.float64)
     for o in range(_N_ORIENT):
         for y in range(hb):
             for x in range(wb):
-                v = hist[y, x, o] + hist[y, x, o + _N_ORIENT]
+                v = hist[y, o, x] + hist[y, o + _N_ORIENT, x]
                 energy[y, x] += v * v
 
     # norm[i + 1, j + 1] belongs to the 2x2 block whose top-left cell is (i, j).
@@ -202,41 +202,37 @@ def _fhog_into(image, cell, out, reverse_channels):
         norm[0, j] = norm[1, j]
         norm[hb, j] = norm[hb - 1, j]
 
-    for c in range(FHOG_CHANNELS):
-        for y in range(hb):
-            for x in range(wb):
-                out[c, y, x] = 0.0
+    # Row by row, each channel along x (contiguous); per cell the sums run over the bins in order.
+    tex = np.empty((4, wb), np.float64)
     for y in range(hb):
         for x in range(wb):
-            n0 = norm[y + 1, x + 1]
-            n1 = norm[y, x + 1]
-            n2 = norm[y + 1, x]
-            n3 = norm[y, x]
-            t0 = 0.0
-            t1 = 0.0
-            t2 = 0.0
-            t3 = 0.0
-            for o in range(n_bins):
-                r = hist[y, x, o]
-                a0 = min(r * n0, _CLIP)
-                a1 = min(r * n1, _CLIP)
-                a2 = min(r * n2, _CLIP)
-                a3 = min(r * n3, _CLIP)
+            tex[0, x] = 0.0
+            tex[1, x] = 0.0
+            tex[2, x] = 0.0
+            tex[3, x] = 0.0
+        for o in range(n_bins):
+            for x in range(wb):
+                r = hist[y, o, x]
+                a0 = min(r * norm[y + 1, x + 1], _CLIP)
+                a1 = min(r * norm[y, x + 1], _CLIP)
+                a2 = min(r * norm[y + 1, x], _CLIP)
+                a3 = min(r * norm[y, x], _CLIP)
                 out[o, y, x] = 0.5 * (a0 + a1 + a2 + a3)
-                t0 += a0
-                t1 += a1
-                t2 += a2
-                t3 += a3
-            for o in range(_N_ORIENT):
-                r = hist[y, x, o] + hist[y, x, o + _N_ORIENT]
-                out[n_bins + o, y, x] = 0.5 * (
-                    min(r * n0, _CLIP) + min(r * n1, _CLIP) + min(r * n2, _CLIP) + min(r * n3, _CLIP)
-                )
-            base = n_bins + _N_ORIENT
-            out[base, y, x] = _TEXTURE_WEIGHT * t0
-            out[base + 1, y, x] = _TEXTURE_WEIGHT * t1
-            out[base + 2, y, x] = _TEXTURE_WEIGHT * t2
-            out[base + 3, y, x] = _TEXTURE_WEIGHT * t3
+                tex[0, x] += a0
+                tex[1, x] += a1
+                tex[2, x] += a2
+                tex[3, x] += a3
+        for o in range(_N_ORIENT):
+            for x in range(wb):
+                r = hist[y, o, x] + hist[y, o + _N_ORIENT, x]
+                out[n_bins + o, y, x] = 0.5 * (min(r * norm[y + 1, x + 1], _CLIP) + min(r * norm[y, x + 1], _CLIP)
+                                               + min(r * norm[y + 1, x], _CLIP) + min(r * norm[y, x], _CLIP))
+        base = n_bins + _N_ORIENT
+        for x in range(wb):
+            out[base, y, x] = _TEXTURE_WEIGHT * tex[0, x]
+            out[base + 1, y, x] = _TEXTURE_WEIGHT * tex[1, x]
+            out[base + 2, y, x] = _TEXTURE_WEIGHT * tex[2, x]
+            out[base + 3, y, x] = _TEXTURE_WEIGHT * tex[3, x]
 
 
 @njit(cache=True)

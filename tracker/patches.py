@@ -100,6 +100,15 @@ def area_kernel_applies(size_hw: tuple[int, int], out_hw: tuple[int, int]) -> bo
     return not (abs(scale_x - round(scale_x)) < _DBL_EPSILON and abs(scale_y - round(scale_y)) < _DBL_EPSILON)
 
 
+def _area_kernel_mask(sizes: np.ndarray, out_hw) -> np.ndarray:
+    """:func:`area_kernel_applies` for each row of ``sizes`` (N, 2), as one boolean array (same arithmetic)."""
+    h, w = sizes[:, 0], sizes[:, 1]
+    oh, ow = int(out_hw[0]), int(out_hw[1])
+    scale_y, scale_x = 1.0 / (oh / h), 1.0 / (ow / w)
+    integer = (np.abs(scale_x - np.round(scale_x)) < _DBL_EPSILON) & (np.abs(scale_y - np.round(scale_y)) < _DBL_EPSILON)
+    return (ow <= h) & (oh <= h) & (ow <= w) & ~((oh == h) & (ow == w)) & ~integer
+
+
 # OpenCV's general INTER_AREA resize, reproduced operation for operation in float32 (its bytes,
 # tested), reading the frame through clamped indices so that no bordered copy is made. Each
 # destination pixel is a weighted sum of the source pixels its footprint covers: along a row first
@@ -222,7 +231,7 @@ def crop_resize_batch(image: np.ndarray, pos_yx: tuple[float, float], sizes_hw: 
     """
     sizes = np.maximum(np.asarray(sizes_hw, np.int64), 1)
     out_hw = out.shape[1:3]
-    todo = np.array([area_kernel_applies((h, w), out_hw) for h, w in sizes.tolist()], np.bool_)
+    todo = _area_kernel_mask(sizes, out_hw)
     r0s = math.floor(pos_yx[0]) - sizes[:, 0] // 2
     c0s = math.floor(pos_yx[1]) - sizes[:, 1] // 2
     if todo.any():

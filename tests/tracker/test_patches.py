@@ -53,3 +53,13 @@ def test_scale_batch_equals_one_patch_at_a_time():
         crop_resize_batch(image, pos, sizes, out)
         for s, hw in enumerate(sizes):
             np.testing.assert_array_equal(out[s], _reference_patch(image, pos, hw, out_hw))
+
+
+def test_area_kernel_mask_matches_the_scalar_rule():
+    from tracker.patches import _area_kernel_mask
+
+    rng = np.random.default_rng(11)
+    sizes = np.concatenate([rng.integers(1, 90, (400, 2)), [[64, 32], [32, 16], [16, 8], [33, 17]]])
+    for out_hw in ((16, 8), (32, 15), (12, 21)):
+        expected = [area_kernel_applies((h, w), out_hw) for h, w in sizes.tolist()]
+        assert _area_kernel_mask(sizes, out_hw).tolist() == expected

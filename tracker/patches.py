@@ -109,6 +109,17 @@ def _area_kernel_mask(sizes: np.ndarray, out_hw) -> np.ndarray:
     return (ow <= h) & (oh <= h) & (ow <= w) & ~((oh == h) & (ow == w)) & ~integer
 
 
+def _linear_kernel_mask(sizes: np.ndarray, out_hw) -> np.ndarray:
+    """Where :func:`resize_auto` picks linear interpolation and :func:`_linear_resize_into` gives OpenCV's bytes.
+
+    Left out: equal sizes (a copy) and halving both axes exactly (OpenCV then averages areas instead).
+    """
+    h, w = sizes[:, 0], sizes[:, 1]
+    oh, ow = int(out_hw[0]), int(out_hw[1])
+    halving = (h == 2 * oh) & (w == 2 * ow)
+    return (ow > h) & ~((oh == h) & (ow == w)) & ~halving
+
+
 # OpenCV's general INTER_AREA resize, reproduced operation for operation in float32 (its bytes,
 # tested), reading the frame through clamped indices so that no bordered copy is made. Each
 # destination pixel is a weighted sum of the source pixels its footprint covers: along a row first
@@ -207,12 +218,74 @@ def _area_resize_into(image, r0, c0, h, w, out):
         _store_rounded(acc, out[dy])
 
 
+# OpenCV's INTER_LINEAR for uint8, likewise reproduced (its bytes, tested): float32 source
+# coordinates, 11-bit fixed-point weights, the horizontal pass in integers, then the vertical
+# pass with its shifts and rounding.
+
 @njit(cache=True)
-def _area_resize_batch(image, r0s, c0s, hs, ws, todo, out):
-    """:func:`_area_resize_into` for each ``i`` with ``todo[i]``, into ``out[i]``."""
+def _lin_table(src_len, dst_len):
+    """Per destination column: left source index (clamped as OpenCV does) and its two weights."""
+    scale = 1.0 / (dst_len / src_len)
+    idx = np.empty(dst_len, np.int64); a0 = np.empty(dst_len, np.int32); a1 = np.empty(dst_len, np.int32)
+    for d in range(dst_len):
+        f = np.float32((d + 0.5) * scale - 0.5)
+        s = math.floor(f)
+        f = np.float32(f - s)
+        if s < 0:
+            f = np.float32(0.0); s = 0
+        if s >= src_len - 1:
+            f = np.float32(0.0); s = src_len - 1
+        idx[d] = s
+        a0[d] = np.int32(np.rint(np.float32((np.float32(1.0) - f) * np.float32(2048.0))))
+        a1[d] = np.int32(np.rint(np.float32(f * np.float32(2048.0))))
+    return idx, a0, a1
+
+@njit(cache=True)
+def _lin_ytable(src_len, dst_len):
+    """Per destination row: upper source index (unclamped) and its two weights."""
+    scale = 1.0 / (dst_len / src_len)
+    idx = np.empty(dst_len, np.int64); b0 = np.empty(dst_len, np.int32); b1 = np.empty(dst_len, np.int32)
+    for d in range(dst_len):
+        f = np.float32((d + 0.5) * scale - 0.5)
+        s = math.floor(f)
+        f = np.float32(f - s)
+        idx[d] = s
+        b0[d] = np.int32(np.rint(np.float32((np.float32(1.0) - f) * np.float32(2048.0))))
+        b1[d] = np.int32(np.rint(np.float32(f * np.float32(2048.0))))
+    return idx, b0, b1
+
+@njit(cache=True)
+def _linear_resize_into(image, r0, c0, h, w, out):
+    """Linear-resize rows r0..r0+h-1, columns c0..c0+w-1 of ``image`` (indices clamped) into ``out``."""
+    oh, ow, cn = out.shape
+    H, W = image.shape[0], image.shape[1]
+    xi, a0, a1 = _lin_table(w, ow)
+    yi, b0, b1 = _lin_ytable(h, oh)
+    rows = np.empty((2, ow, cn), np.int32)
+    for dy in range(oh):
+        for k in range(2):
+            sy = min(max(yi[dy] + k, 0), h - 1)
+            iy = min(max(r0 + sy, 0), H - 1)
+            for dx in range(ow):
+                sx = xi[dx]
+                x0 = min(max(c0 + sx, 0), W - 1)
+                x1 = min(max(c0 + min(sx + 1, w - 1), 0), W - 1)
+                for c in range(cn):
+                    rows[k, dx, c] = np.int32(image[iy, x0, c]) * a0[dx] + np.int32(image[iy, x1, c]) * a1[dx]
+        for dx in range(ow):
+            for c in range(cn):
+                v = (((b0[dy] * (rows[0, dx, c] >> 4)) >> 16) + ((b1[dy] * (rows[1, dx, c] >> 4)) >> 16) + 2) >> 2
+                out[dy, dx, c] = np.uint8(v)
+
+
+@njit(cache=True)
+def _resize_batch(image, r0s, c0s, hs, ws, mode, out):
+    """Per ``i``: :func:`_area_resize_into` where ``mode[i]`` is 1, :func:`_linear_resize_into` where 2."""
     for i in range(out.shape[0]):
-        if todo[i]:
+        if mode[i] == 1:
             _area_resize_into(image, r0s[i], c0s[i], hs[i], ws[i], out[i])
+        elif mode[i] == 2:
+            _linear_resize_into(image, r0s[i], c0s[i], hs[i], ws[i], out[i])
 
 
 def crop_resize_batch(image: np.ndarray, pos_yx: tuple[float, float], sizes_hw: np.ndarray,
@@ -231,11 +304,12 @@ def crop_resize_batch(image: np.ndarray, pos_yx: tuple[float, float], sizes_hw: 
     """
     sizes = np.maximum(np.asarray(sizes_hw, np.int64), 1)
     out_hw = out.shape[1:3]
-    todo = _area_kernel_mask(sizes, out_hw)
+    mode = np.where(_area_kernel_mask(sizes, out_hw), 1, np.where(_linear_kernel_mask(sizes, out_hw), 2, 0))
     r0s = math.floor(pos_yx[0]) - sizes[:, 0] // 2
     c0s = math.floor(pos_yx[1]) - sizes[:, 1] // 2
-    if todo.any():
-        _area_resize_batch(image, r0s, c0s, sizes[:, 0].copy(), sizes[:, 1].copy(), todo, out)
+    if mode.any():
+        _resize_batch(image, r0s, c0s, sizes[:, 0].copy(), sizes[:, 1].copy(), mode, out)
+    todo = mode != 0
     img_h, img_w = image.shape[:2]
     for s in np.flatnonzero(~todo).tolist():
         h, w = int(sizes[s, 0]), int(sizes[s, 1])

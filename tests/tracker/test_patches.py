@@ -63,3 +63,24 @@ def test_area_kernel_mask_matches_the_scalar_rule():
     for out_hw in ((16, 8), (32, 15), (12, 21)):
         expected = [area_kernel_applies((h, w), out_hw) for h, w in sizes.tolist()]
         assert _area_kernel_mask(sizes, out_hw).tolist() == expected
+
+
+@pytest.mark.parametrize("channels", [3, 1])
+def test_scale_batch_kernels_equal_opencv_on_random_sizes(channels):
+    """Small outputs from sources around them: linear and area paths both, near and past the borders."""
+    from tracker.patches import _linear_kernel_mask
+
+    rng = np.random.default_rng(5)
+    linear = 0
+    for trial in range(40):
+        img_h, img_w = (int(v) for v in rng.integers(8, 90, 2))
+        image = rng.integers(0, 256, (img_h, img_w, channels), dtype=np.uint8)
+        out_hw = (int(rng.integers(2, 36)), int(rng.integers(2, 36)))
+        sizes = rng.integers(0, 70, (12, 2))
+        pos = (float(rng.uniform(-10, img_h + 10)), float(rng.uniform(-10, img_w + 10)))
+        out = np.empty((len(sizes),) + out_hw + (channels,), np.uint8)
+        crop_resize_batch(image, pos, sizes, out)
+        for s, hw in enumerate(sizes):
+            np.testing.assert_array_equal(out[s], _reference_patch(image, pos, hw, out_hw))
+        linear += int(_linear_kernel_mask(np.maximum(sizes, 1), out_hw).sum())
+    assert linear > 100

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 
@@ -21,6 +22,12 @@ class SafetyParams:
     max_speed_mps: float = 15.0  # horizontal speed limit of the set-point (motion and feed-forward), m/s; (0, 50]
     max_accel_mps2: float = 6.0  # horizontal acceleration limit of the set-point's feed-forward, m/s^2; range (0, 50]
     target_margin_m: float = 2.0  # target estimates are clamped this far inside the town's ground, m; range [0, 100]
+    # gap kept from the round obstacles (trunks, canopies, parked cars, street furniture): around each one's
+    # footprint and above its top, m; range [0, 20]
+    obstacle_clearance_m: float = 1.5
+    # what the floor rule lifts the set-point over: "all" the static solids the airspace knows, "buildings" the
+    # roofs alone (the envelope before issue 24), "none" the ground alone (for strike tests)
+    avoid: Literal["all", "buildings", "none"] = "all"
 
 
 @dataclass(frozen=True)
@@ -35,11 +42,16 @@ class Airspace:
         Building footprints x_min, x_max, y_min, y_max, m.
     roofs : ndarray, shape (N,)
         Building heights, m.
+    discs : ndarray, shape (D, 4)
+        Every other static obstacle as an upright round column: centre x,
+        y, radius and top height, m (trunks, canopies, parked cars, street
+        furniture; standing on the ground). Default none.
     """
 
     bounds: np.ndarray
     footprints: np.ndarray
     roofs: np.ndarray
+    discs: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
 
     @classmethod
     def open_field(cls, half_extent_m: float) -> "Airspace":
@@ -57,13 +69,31 @@ class Airspace:
                   & (xy[:, None, 1] >= f[None, :, 2] - margin_m) & (xy[:, None, 1] <= f[None, :, 3] + margin_m))
         return np.max(np.where(inside, self.roofs[None, :], 0.0), axis=1)
 
+    def disc_top(self, start_xy: np.ndarray, end_xy: np.ndarray, margin_m: float) -> float:
+        """Top of the highest disc (radius grown by ``margin_m``) that the segment between two points (2,) meets, m.
+
+        -inf when it meets none. The distance is exact along the segment,
+        so a trunk between two samples of a long path is not missed.
+        """
+        d = self.discs
+        if not len(d):
+            return -math.inf
+        seg = np.asarray(end_xy, float) - start_xy
+        rel = d[:, :2] - start_xy[None, :]
+        n2 = float(seg @ seg)
+        u = np.clip(rel @ seg / n2, 0.0, 1.0) if n2 > 0 else np.zeros(len(d))
+        gap = rel - u[:, None] * seg[None, :]
+        hit = np.einsum("ij,ij->i", gap, gap) < (d[:, 2] + margin_m) ** 2
+        return float(d[hit, 3].max()) if hit.any() else -math.inf
+
 
 class SafetyEnvelope:
     """Clamps position/velocity set-points into the safe airspace.
 
     Applied after the chase, hold or search behaviour, so it holds whatever
     produced the set-point: the geofence, the minimum height above the ground
-    and the buildings along the path ahead, the ceiling, and rate limits on
+    and the buildings along the path ahead, the clearance above the trees,
+    parked cars and street furniture along it, the ceiling, and rate limits on
     the set-point's horizontal motion and its velocity feed-forward.
     """
 
@@ -97,9 +127,21 @@ class SafetyEnvelope:
         return bool(tb[0] <= position[0] <= tb[1] and tb[2] <= position[1] <= tb[3])
 
     def min_altitude(self, start_xy: np.ndarray, end_xy: np.ndarray) -> float:
-        """Lowest allowed altitude on the straight path between two points (2,), m."""
+        """Lowest allowed altitude on the straight path between two points (2,), m.
+
+        ``min_height_m`` above the ground and above the roofs within
+        ``building_margin_m`` of the path, and ``obstacle_clearance_m``
+        above every disc within that clearance of it (as ``avoid`` says).
+        """
+        p = self.params
+        if p.avoid == "none":
+            return p.min_height_m
         pts = start_xy[None, :] + self._samples[:, None] * (end_xy - start_xy)[None, :]
-        return float(self.airspace.floor(pts, self.params.building_margin_m).max()) + self.params.min_height_m
+        floor = float(self.airspace.floor(pts, p.building_margin_m).max()) + p.min_height_m
+        if p.avoid == "all":
+            floor = max(floor, self.airspace.disc_top(start_xy, end_xy, p.obstacle_clearance_m)
+                        + p.obstacle_clearance_m)
+        return floor
 
     def apply(self, pos_sp: np.ndarray, vel_ff: np.ndarray, vehicle_pos: np.ndarray, vehicle_vel: np.ndarray,
               dt: float) -> tuple[np.ndarray, np.ndarray]:

@@ -279,6 +279,7 @@ _RANGES: tuple[tuple[str, Any, str], ...] = (
     ("flight.safety.max_speed_mps", *_in(0, 50, "m/s", **_POSITIVE)),
     ("flight.safety.max_accel_mps2", *_in(0, 50, "m/s^2", **_POSITIVE)),
     ("flight.safety.target_margin_m", *_in(0, 100, "m")),
+    ("flight.safety.obstacle_clearance_m", *_in(0, 20, "m")),
     *((f"flight.prior.{kind}.{key}", *rng) for kind in ("car", "person", "drone") for key, rng in (
         ("size_m", _in(0, 50, "m", **_POSITIVE)),
         ("min_size_m", _in(0, 50, "m", **_POSITIVE)),

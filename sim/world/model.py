@@ -17,8 +17,10 @@ from ..seeds import stream
 
 from . import models
 from .layout import build_town
-from .routes import random_walk_trajectory, target_trajectory
+from .routes import random_walk_trajectory, scene_source, target_trajectory
+from .solids import Obstacles
 from .spec import GRAVITY, ROTOR_ANGLES_DEG, ROTOR_YAW_SIGN, SHADOW_BINS, Composition, build
+from .strike import check_start_position
 from .trajectory import PathTrajectory, TargetState
 
 
@@ -160,6 +162,7 @@ def _static_build(cfg: SceneConfig) -> tuple[_StaticBuild, bool]:
                       n_styles=len(models.CAR_STYLES),
                       lookalike=(tuple(cfg.target.color), target_style) if cfg.target.kind == "car" else None)
     target_path = target_trajectory(cfg, town, target_rng)  # before the model: it may unpark cars
+    check_start_position(cfg, Obstacles.of_town(town), scene_source(cfg))
     spec, composition = build(cfg, town, compose_rng, tex_rng, target_style)
     try:
         model = spec.compile()

@@ -3,7 +3,7 @@
 Ground targets follow the road grid (cars in the right-hand lane, people on
 the sidewalks); airborne targets fly a 3-D spline. The target's trajectory is
 checked against the town's static geometry when it is built (buildings with
-their roofs, tree trunks and canopies, parked cars): a path that passes
+their roofs, tree trunks and canopies, parked cars; :mod:`sim.world.solids`): a path that passes
 through any of it, or a ground target that leaves the road network, is a
 :class:`scenes.loader.SceneError` naming the scene file, the key path and the
 segment. Parked cars are the exception: the layout parks them at random
@@ -20,6 +20,7 @@ from scenes.config import SceneConfig
 from scenes.loader import SceneError, resolve_scene_path
 
 from .layout import Town
+from .solids import TARGET_BOUNDS, Obstacles, box_surface_points  # noqa: F401  (re-exported: the planner's names)
 from .trajectory import (PathTrajectory, catmull_rom, catmull_rom_segments, offset_right, round_corners,
                          s_from_curvature, s_from_time_profile)
 
@@ -31,154 +32,6 @@ _CHECK_STEP_M = 0.25  # spacing of the free-space checks along a path, m
 _SURFACE_STEP_M = 0.3  # spacing of the samples on the target's bounding box, m
 _LANE_KNOT_M = 3.0  # ground waypoint polylines are split into pieces at most this long before the spline, m
 _RANDOM_WALK_TRIES = 25  # random walks drawn for the target before giving up on a free one
-# Bounding box of each target kind in its body frame: half extents (x forward, y left, z up), m, and the
-# height of the box centre above the body origin, m (cars and people stand on the ground; drones are centred).
-TARGET_BOUNDS: dict[str, tuple[tuple[float, float, float], float]] = {
-    "car": ((2.25, 0.95, 0.8), 0.8), "person": ((0.25, 0.3, 0.9), 0.9), "drone": ((0.4, 0.4, 0.12), 0.0)}
-# Static geometry as sim.world builds it from the layout.
-_ROOF_OVERHANG_M = 0.15  # roof slab beyond the facade on each side, m
-_ROOF_THICKNESS_M = 0.3  # roof slab on top of the building's height, m
-_TRUNK_RADIUS_M = 0.18  # m
-_CANOPY_FLATTEN = 0.85  # canopy vertical / horizontal radius
-_CANOPY_RAISE = 0.7  # canopy centre above the trunk top, in canopy radii
-_PARKED_HALF_M = (2.2, 0.9, 0.8)  # parked car bounding half extents, m (origin on the ground)
-
-
-@dataclass(frozen=True)
-class Obstacles:
-    """The town's static geometry as simple solids, for point-inside tests.
-
-    Attributes
-    ----------
-    boxes : ndarray, shape (B, 7)
-        Centre x, y, z, half extents x, y, z (m) and yaw (rad) of buildings
-        (roof included) and parked cars.
-    cylinders : ndarray, shape (C, 5)
-        Axis x, y, radius, bottom z and top z of tree trunks, m.
-    ellipsoids : ndarray, shape (E, 6)
-        Centre x, y, z and radii x, y, z of tree canopies, m.
-    names : list of str
-        What each solid is, boxes then cylinders then ellipsoids.
-    """
-
-    boxes: np.ndarray
-    cylinders: np.ndarray
-    ellipsoids: np.ndarray
-    names: list[str]
-
-    @classmethod
-    def of_town(cls, town: Town) -> "Obstacles":
-        boxes, names = [], []
-        for i, b in enumerate(town.buildings):
-            height = b.size[2] + _ROOF_THICKNESS_M
-            boxes.append((b.center[0], b.center[1], height / 2, b.size[0] / 2 + _ROOF_OVERHANG_M,
-                          b.size[1] / 2 + _ROOF_OVERHANG_M, height / 2, 0.0))
-            names.append(f"building {i} (centre ({b.center[0]:.1f}, {b.center[1]:.1f}), {height:.1f} m tall)")
-        for i, pc in enumerate(town.parked_cars):
-            hx, hy, hz = _PARKED_HALF_M
-            boxes.append((pc.center[0], pc.center[1], hz, hx, hy, hz, pc.yaw))
-            names.append(f"parked car {i} (centre ({pc.center[0]:.1f}, {pc.center[1]:.1f}))")
-        cylinders, ellipsoids, canopy_names = [], [], []
-        for i, tr in enumerate(town.trees):
-            cylinders.append((tr.center[0], tr.center[1], _TRUNK_RADIUS_M, 0.0, tr.trunk_height))
-            names.append(f"tree {i} trunk (at ({tr.center[0]:.1f}, {tr.center[1]:.1f}))")
-            r = tr.canopy_radius
-            ellipsoids.append((tr.center[0], tr.center[1], tr.trunk_height + _CANOPY_RAISE * r,
-                               r, r, _CANOPY_FLATTEN * r))
-            canopy_names.append(f"tree {i} canopy (at ({tr.center[0]:.1f}, {tr.center[1]:.1f}), "
-                                f"{tr.trunk_height + (_CANOPY_RAISE + _CANOPY_FLATTEN) * r:.1f} m tall)")
-        return cls(boxes=np.array(boxes, float).reshape(-1, 7), cylinders=np.array(cylinders, float).reshape(-1, 5),
-                   ellipsoids=np.array(ellipsoids, float).reshape(-1, 6), names=names + canopy_names)
-
-    def _footprint_radius(self) -> np.ndarray:
-        """(B + C + E,) horizontal bounding radius of each solid, m."""
-        return np.concatenate([np.hypot(self.boxes[:, 3], self.boxes[:, 4]), self.cylinders[:, 2],
-                               np.maximum(self.ellipsoids[:, 3], self.ellipsoids[:, 4])])
-
-    def _centres_xy(self) -> np.ndarray:
-        return np.concatenate([self.boxes[:, :2], self.cylinders[:, :2], self.ellipsoids[:, :2]])
-
-    def first_hit(self, centres: np.ndarray, yaws: np.ndarray, cloud: np.ndarray, margin: float,
-                  reach: float) -> tuple[int, int, np.ndarray] | None:
-        """The first pose whose point cloud enters a solid grown by ``margin``.
-
-        Parameters
-        ----------
-        centres : ndarray, shape (S, 3)
-            Target body origins along the path, m.
-        yaws : ndarray, shape (S,)
-            Target headings, rad.
-        cloud : ndarray, shape (K, 3)
-            Points of the target in its body frame, m.
-        margin : float
-            Clearance the target must keep, m.
-        reach : float
-            Horizontal radius of ``cloud`` around the body origin, m.
-
-        Returns
-        -------
-        (pose index, solid index, world point) or None
-        """
-        radius = self._footprint_radius()
-        if len(radius) == 0:
-            return None
-        dist = np.linalg.norm(centres[:, None, :2] - self._centres_xy()[None], axis=2)
-        pose_idx, solid_idx = np.nonzero(dist < radius[None] + reach + margin)
-        if len(pose_idx) == 0:
-            return None
-        c, s = np.cos(yaws[pose_idx]), np.sin(yaws[pose_idx])
-        # (P, K, 3) world points of each candidate pose
-        pts = np.stack([c[:, None] * cloud[None, :, 0] - s[:, None] * cloud[None, :, 1],
-                        s[:, None] * cloud[None, :, 0] + c[:, None] * cloud[None, :, 1],
-                        np.broadcast_to(cloud[None, :, 2], (len(pose_idx), len(cloud)))], axis=2)
-        pts += centres[pose_idx][:, None, :]
-        inside = np.zeros((len(pose_idx), len(cloud)), bool)
-        nb, nc = len(self.boxes), len(self.cylinders)
-        kind_box = solid_idx < nb
-        kind_cyl = (solid_idx >= nb) & (solid_idx < nb + nc)
-        kind_ell = solid_idx >= nb + nc
-        if kind_box.any():
-            b = self.boxes[solid_idx[kind_box]]
-            rel = pts[kind_box] - b[:, None, :3]
-            cb, sb = np.cos(b[:, 6])[:, None], np.sin(b[:, 6])[:, None]
-            lx = cb * rel[..., 0] + sb * rel[..., 1]
-            ly = -sb * rel[..., 0] + cb * rel[..., 1]
-            inside[kind_box] = ((np.abs(lx) < b[:, None, 3] + margin) & (np.abs(ly) < b[:, None, 4] + margin)
-                                & (np.abs(rel[..., 2]) < b[:, None, 5] + margin))
-        if kind_cyl.any():
-            cy = self.cylinders[solid_idx[kind_cyl] - nb]
-            p = pts[kind_cyl]
-            rho = np.hypot(p[..., 0] - cy[:, None, 0], p[..., 1] - cy[:, None, 1])
-            inside[kind_cyl] = ((rho < cy[:, None, 2] + margin) & (p[..., 2] > cy[:, None, 3] - margin)
-                                & (p[..., 2] < cy[:, None, 4] + margin))
-        if kind_ell.any():
-            el = self.ellipsoids[solid_idx[kind_ell] - nb - nc]
-            q = (pts[kind_ell] - el[:, None, :3]) / (el[:, None, 3:6] + margin)
-            inside[kind_ell] = np.einsum("pkd,pkd->pk", q, q) < 1.0
-        hit = inside.any(axis=1)
-        if not hit.any():
-            return None
-        rows = np.flatnonzero(hit)
-        first = rows[np.argmin(pose_idx[rows])]
-        point = pts[first][np.argmax(inside[first])]
-        return int(pose_idx[first]), int(solid_idx[first]), point
-
-
-def box_surface_points(half: tuple[float, float, float], centre_z: float, step: float = _SURFACE_STEP_M) -> np.ndarray:
-    """Points on the surface of a box, at most ``step`` m apart, (K, 3) m, in the body frame."""
-    axes = [np.linspace(-h, h, max(int(np.ceil(2 * h / step)) + 1, 2)) for h in half]
-    out = []
-    for fixed in range(3):
-        a, b = [axes[k] for k in range(3) if k != fixed]
-        ga, gb = np.meshgrid(a, b, indexing="ij")
-        for sign in (-1.0, 1.0):
-            face = np.zeros((ga.size, 3))
-            face[:, [k for k in range(3) if k != fixed]] = np.column_stack([ga.ravel(), gb.ravel()])
-            face[:, fixed] = sign * half[fixed]
-            out.append(face)
-    pts = np.unique(np.round(np.vstack(out), 9), axis=0)
-    pts[:, 2] += centre_z
-    return pts
 
 
 def road_network_mask(town: Town, xy: np.ndarray, half_width: float) -> np.ndarray:
@@ -241,8 +94,11 @@ def find_collision(curve: np.ndarray, kind: str, town: Town, obstacles: Obstacle
                              f"leaves the road network (a {kind} keeps to the {where})")
     half, centre_z = TARGET_BOUNDS[kind]
     margin = AIR_CLEARANCE_M if kind == "drone" else GROUND_MARGIN_M
-    cloud = box_surface_points(half, centre_z)
-    hit = obstacles.first_hit(centres, yaws, cloud, margin, float(np.hypot(half[0], half[1])))
+    cloud = box_surface_points(half, centre_z, _SURFACE_STEP_M)
+    # street furniture stands on the sidewalks people walk and is lower than a drone target flies: the planner
+    # keeps the routes it chose before the furniture became solid
+    hit = obstacles.first_hit(centres, yaws, cloud, margin, float(np.hypot(half[0], half[1])),
+                              skip_kinds=("street prop",))
     if hit is None:
         return None
     pose, solid, point = hit

@@ -29,6 +29,15 @@ GRAVITY = 9.81
 VEHICLE_GROUP = 3  # the vehicle's own geoms; hidden from the onboard camera
 ROTOR_ANGLES_DEG = (45.0, 135.0, 225.0, 315.0)  # X configuration, from +x (forward)
 ROTOR_YAW_SIGN = (-1.0, 1.0, -1.0, 1.0)  # reaction torque sign per unit thrust (CCW rotors push -z)
+# The airframe's shapes in the body frame (x forward, z up), m; sim.world.strike samples the same ones.
+BODY_HALF_M = (0.1, 0.07, 0.035)  # central body box, half extents
+NOSE_HALF_M, NOSE_POS_M = (0.04, 0.05, 0.02), (0.08, 0.0, 0.04)  # camera nose box on top of the body
+ARM_HALF_WIDTH_M, ARM_HALF_HEIGHT_M = 0.012, 0.01  # arm bar, from the centre to each rotor
+PROP_RADIUS_M, PROP_HALF_THICK_M, PROP_Z_M = 0.12, 0.005, 0.035  # rotor disc swept by the blades, its height
+GIMBAL_PAN_Z_M = -0.06  # pan link below the body origin (rigid mount; the compliant mount ends at the same point)
+GIMBAL_PAN_RADIUS_M, GIMBAL_PAN_HALF_M = 0.025, 0.015  # pan link cylinder
+GIMBAL_TILT_DZ_M = -0.05  # tilt link below the pan link
+GIMBAL_TILT_HALF_M = (0.035, 0.03, 0.03)  # tilt link (camera) box, half extents
 SHADOW_BINS = 16  # heading bins of a mover's precomputed shadow outline
 SKY_RADIUS_M, SKY_BELOW_DEG = 450.0, 15.0  # sky dome radius (inside the far clip plane) and reach below the horizon
 FOG_FLAG = "aerial_haze"  # numeric present in models whose colour cameras render distance fog
@@ -121,13 +130,14 @@ def _vehicle(spec: mujoco.MjSpec, cfg: SceneConfig) -> None:
         return geom
 
     box, cyl = mujoco.mjtGeom.mjGEOM_BOX, mujoco.mjtGeom.mjGEOM_CYLINDER
-    prim(uav, box, (0.1, 0.07, 0.035), (0, 0, 0), (0.2, 0.2, 0.22, 1))
-    prim(uav, box, (0.04, 0.05, 0.02), (0.08, 0, 0.04), (0.9, 0.4, 0.1, 1))
+    prim(uav, box, BODY_HALF_M, (0, 0, 0), (0.2, 0.2, 0.22, 1))
+    prim(uav, box, NOSE_HALF_M, NOSE_POS_M, (0.9, 0.4, 0.1, 1))
     for i, ang in enumerate(ROTOR_ANGLES_DEG):
         a = math.radians(ang)
         x, y = arm * math.cos(a), arm * math.sin(a)
-        prim(uav, box, (arm / 2, 0.012, 0.01), (x / 2, y / 2, 0), (0.15, 0.15, 0.15, 1), [math.cos(a / 2), 0, 0, math.sin(a / 2)])
-        prim(uav, cyl, (0.12, 0.005), (x, y, 0.035), (0.7, 0.7, 0.7, 0.5))
+        prim(uav, box, (arm / 2, ARM_HALF_WIDTH_M, ARM_HALF_HEIGHT_M), (x / 2, y / 2, 0), (0.15, 0.15, 0.15, 1),
+             [math.cos(a / 2), 0, 0, math.sin(a / 2)])
+        prim(uav, cyl, (PROP_RADIUS_M, PROP_HALF_THICK_M), (x, y, PROP_Z_M), (0.7, 0.7, 0.7, 0.5))
         uav.add_site(name=f"rotor{i}", pos=[x, y, 0.03], size=[0.01, 0, 0])
     dist = cfg.disturbances
     parent = uav
@@ -137,18 +147,18 @@ def _vehicle(spec: mujoco.MjSpec, cfg: SceneConfig) -> None:
             parent.add_joint(name=jn, type=mujoco.mjtJoint.mjJNT_HINGE, axis=axis,
                              stiffness=dist.mount_stiffness_nm_per_rad, damping=dist.mount_damping_nms)
         _inertial(parent, 0.03, (1e-5, 1e-5, 1e-5))
-    pan = parent.add_body(name="gimbal_pan", pos=[0, 0, -0.02 if dist.mount_compliant else -0.06])
+    pan = parent.add_body(name="gimbal_pan", pos=[0, 0, -0.02 if dist.mount_compliant else GIMBAL_PAN_Z_M])
     joint_kw = dict(type=mujoco.mjtJoint.mjJNT_HINGE, damping=gb.damping_nms, armature=gb.armature_kgm2,
                     limited=mujoco.mjtLimited.mjLIMITED_TRUE)
     pan.add_joint(name="pan", axis=[0, 0, 1], range=[math.radians(gb.pan_range_deg[0]), math.radians(gb.pan_range_deg[1])],
                   **joint_kw)
     _inertial(pan, gb.pan_link_mass_kg, (1.2e-4, 1.2e-4, 1.6e-4))
-    prim(pan, cyl, (0.025, 0.015), (0, 0, 0), (0.1, 0.1, 0.1, 1))
-    tilt = pan.add_body(name="gimbal_tilt", pos=[0, 0, -0.05])
+    prim(pan, cyl, (GIMBAL_PAN_RADIUS_M, GIMBAL_PAN_HALF_M), (0, 0, 0), (0.1, 0.1, 0.1, 1))
+    tilt = pan.add_body(name="gimbal_tilt", pos=[0, 0, GIMBAL_TILT_DZ_M])
     tilt.add_joint(name="tilt", axis=[0, 1, 0],
                    range=[math.radians(gb.tilt_range_deg[0]), math.radians(gb.tilt_range_deg[1])], **joint_kw)
     _inertial(tilt, gb.tilt_link_mass_kg, (6e-5, 8e-5, 6e-5))
-    prim(tilt, box, (0.035, 0.03, 0.03), (0, 0, 0), (0.12, 0.12, 0.12, 1))
+    prim(tilt, box, GIMBAL_TILT_HALF_M, (0, 0, 0), (0.12, 0.12, 0.12, 1))
     q = _quat_from_xyaxes((0, -1, 0), (0, 0, 1))
     tilt.add_camera(name="gimbal_cam", pos=[0.036, 0, 0], quat=q, fovy=fovy)
     # re-aimed and zoomed every frame by sim.sensors.truth to measure occlusion at a useful resolution

@@ -1,0 +1,78 @@
+"""The safety envelope's floor over every static obstacle: buildings, and trees, parked cars and poles as discs."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from controllers.safety import Airspace, SafetyEnvelope, SafetyParams
+
+_CANOPY = (0.0, 10.0, 2.5, 9.0)  # x, y, radius, top, m
+_POLE = (45.0, 0.0, 0.08, 6.0)  # a lamp post: thin, between two samples of a long path
+_DT = 1 / 120
+
+
+def _airspace():
+    return Airspace(bounds=np.array([-100.0, 100.0, -100.0, 100.0]), footprints=np.array([[20.0, 30.0, 20.0, 30.0]]),
+                    roofs=np.array([10.0]), discs=np.array([_CANOPY, _POLE]))
+
+
+def _apply(params, here, sp, vel=(0.0, 0.0, 0.0)):
+    env = SafetyEnvelope(params, _airspace())
+    return env.apply(np.array(sp, float), np.zeros(3), np.array(here, float), np.array(vel, float), _DT)
+
+
+def test_a_path_through_a_canopy_is_raised_above_its_top_plus_the_clearance():
+    p = SafetyParams()
+    top = _CANOPY[3] + p.obstacle_clearance_m
+    # low beside the tree, the set-point across it: stop and climb first
+    pos, vel = _apply(p, (0.0, 0.0, 7.0), (0.0, 20.0, 7.0))
+    np.testing.assert_allclose(pos, [0.0, 0.0, top])
+    assert vel[1] == 0.0
+    # high enough already: it moves on, never below canopy top + clearance
+    pos, _ = _apply(p, (0.0, 0.0, top), (0.0, 20.0, 7.0))
+    assert pos[1] > 0.0 and pos[2] == pytest.approx(top)
+    # the vehicle's own motion ahead counts too: flying at the tree with a set-point short of it
+    pos, _ = _apply(p, (0.0, 0.0, top - 0.5), (0.0, 0.5, top - 0.5), vel=(0.0, 6.0, 0.0))
+    assert pos[2] == pytest.approx(top)
+    # passing the canopy just outside radius + clearance: only the minimum height above the ground holds
+    side = _CANOPY[2] + p.obstacle_clearance_m + 0.1
+    pos, _ = _apply(p, (side, 0.0, 7.0), (side, 20.0, 7.0))
+    assert pos[2] == pytest.approx(7.0)
+    pos, _ = _apply(p, (side, 0.0, 1.0), (side, 20.0, 1.0))
+    assert pos[2] == pytest.approx(p.min_height_m)
+
+
+def test_a_thin_pole_between_two_samples_of_a_long_path_is_not_missed():
+    env = SafetyEnvelope(SafetyParams(), _airspace())
+    assert env.min_altitude(np.array([0.0, 0.05]), np.array([80.0, 0.05])) == pytest.approx(
+        _POLE[3] + SafetyParams().obstacle_clearance_m)
+    assert env.min_altitude(np.array([0.0, 5.0]), np.array([80.0, 5.0])) == pytest.approx(SafetyParams().min_height_m)
+
+
+def test_clearance_zero_lifts_only_to_the_top_and_only_over_the_footprint():
+    p = SafetyParams(obstacle_clearance_m=0.0)
+    pos, _ = _apply(p, (0.0, 0.0, 9.5), (0.0, 20.0, 7.0))
+    assert pos[2] == pytest.approx(_CANOPY[3])
+    pos, _ = _apply(p, (_CANOPY[2] + 0.05, 0.0, 7.0), (_CANOPY[2] + 0.05, 20.0, 7.0))
+    assert pos[2] == pytest.approx(7.0)
+
+
+def test_avoid_selects_which_solids_the_floor_rule_knows():
+    through_tree = ((0.0, 0.0, 7.0), (0.0, 20.0, 7.0))
+    over_building = ((15.0, 25.0, 7.0), (35.0, 25.0, 7.0))
+    roof = 10.0 + SafetyParams().min_height_m
+    for avoid, tree_floor, building_floor in (("all", _CANOPY[3] + 1.5, roof), ("buildings", 7.0, roof),
+                                              ("none", 7.0, 7.0)):
+        p = replace(SafetyParams(), avoid=avoid)
+        assert _apply(p, *through_tree)[0][2] == pytest.approx(tree_floor), avoid
+        assert _apply(p, *over_building)[0][2] == pytest.approx(building_floor), avoid
+    # "buildings" is the envelope of an airspace without discs, bit for bit
+    no_discs = replace(_airspace(), discs=np.zeros((0, 4)))
+    a = SafetyEnvelope(SafetyParams(), no_discs)
+    b = SafetyEnvelope(replace(SafetyParams(), avoid="buildings"), _airspace())
+    for here, sp in (through_tree, over_building, ((0.0, 0.0, 3.0), (40.0, -30.0, 4.0))):
+        for _ in range(5):
+            ra = a.apply(np.array(sp), np.zeros(3), np.array(here), np.zeros(3), _DT)
+            rb = b.apply(np.array(sp), np.zeros(3), np.array(here), np.zeros(3), _DT)
+            assert all(np.array_equal(x, y) for x, y in zip(ra, rb))

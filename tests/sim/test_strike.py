@@ -52,7 +52,8 @@ def test_the_extent_covers_the_rotor_tips_densely():
 def test_a_point_inside_each_solid_kind_is_named(town, check):
     ob = check.obstacles
     samples = {"building": ((10.0, 10.0, 5.0), "building 0 "), "parked car": ((0.0, -10.0, 1.0), "parked car 0 "),
-               "trunk": ((-10.0, 10.0, 1.5), "tree 0 trunk "), "canopy": ((-10.0, 10.0, 3.0 + 0.7 * 2.0), "tree 0 canopy "),
+               "trunk": ((-10.0, 10.0, 1.5), "tree 0 trunk "),
+               "canopy": ((-10.0, 10.0, 3.0 + 0.7 * 2.0), "tree 0 canopy "),
                "street prop": ((-10.0, -10.0, 3.0), "street lamp 0 ")}
     one_point = StrikeCheck(ob, np.zeros((1, 3)), ground=False)
     for kind, (p, name) in samples.items():

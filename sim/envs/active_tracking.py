@@ -31,13 +31,15 @@ from scenes.loader import MAX_RESOLUTION_PX, load_scene
 from ..loop.frame_interval import FlightTimes, FrameInterval, vehicle_state
 from ..loop.frame_row import row_values
 from ..loop.oracle import Oracle
-from ..loop.runner import airspace_of, frame_row, platform_of
+from ..loop.runner import frame_row, platform_of
 from ..loop.tracker_process import InlineTracker
 from ..seeds import MAX_SEED
 from ..sensors.camera import Intrinsics, check_gl, intrinsics_of
 from ..sensors.capture import Capture
 from ..sensors.truth import GroundTruth
-from ..world import SimulationDiverged, World
+from ..world import SimulationDiverged, VehicleStruck, World
+from ..world.airspace import airspace_of_town
+from ..world.strike import StrikeCheck
 from .action import ActionScale
 from .reward import RewardTerms, RewardWeights, reference_size_px, tracking_reward
 
@@ -124,8 +126,9 @@ class ActiveTrackingEnv(gymnasium.Env):
     ``velocity``, ``rotation``, ``body_rates``, ``gimbal``, ``cam_pos``,
     ``cam_rot``, as in :class:`controllers.flight_stack.VehicleState`; not an
     estimate: no navigation error is modelled, and ``uavtrack run``'s flight
-    stack flies on the same state), ``reward_terms``, ``out_of_view_s``, ``crash`` (None or the reason) and
-    ``seed``.
+    stack flies on the same state), ``reward_terms``, ``out_of_view_s``, ``crash`` (None or the reason),
+    ``collision`` (None, or the name of the solid or mover the vehicle struck: the episode terminates with the
+    crash penalty, as on a divergence) and ``seed``.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
@@ -229,11 +232,11 @@ class ActiveTrackingEnv(gymnasium.Env):
                                   visibility=cfg.truth.visibility)
         self._parts.append(self._truth)
         captures = [self._obs_capture] + ([self._frame_capture] if self._frame_capture is not None else [])
-        self.interval = FrameInterval(w, captures, self._truth)
+        self.interval = FrameInterval(w, captures, self._truth, strike=StrikeCheck.of_world(w, ground=False))
         self._tracking = build_tracker(self.tracker, self.cn_table)
         if self._tracking is not None:
             self._parts.append(self._tracking)
-        self.platform, self.airspace = platform_of(w, K), airspace_of(w)
+        self.platform, self.airspace = platform_of(w, K), airspace_of_town(w.town)
         self._command = VelocityCommand(cfg.flight, self.platform, self.airspace)
         self._command.reset(vehicle_state(w, 0.0))
         r = cfg.rates
@@ -255,7 +258,8 @@ class ActiveTrackingEnv(gymnasium.Env):
             override = self._fly(rates, velocity, yaw_rate)
         except SimulationDiverged as exc:  # the world is no longer valid: the last frame stays the observation
             self._done = True
-            info = {**copy.deepcopy(self._last_info), "crash": str(exc), "reward_terms": None}
+            info = {**copy.deepcopy(self._last_info), "crash": str(exc), "reward_terms": None,
+                    "collision": exc.strike.what if isinstance(exc, VehicleStruck) else None}
             return self._last_obs(), -self.reward_weights.crash, True, False, info
         self._k += 1
         obs, info = self._observe(override)
@@ -318,7 +322,7 @@ class ActiveTrackingEnv(gymnasium.Env):
                            "rotation": state.rotation, "body_rates": state.body_rates,
                            "gimbal": np.asarray(state.gimbal, float), "cam_pos": state.cam_pos,
                            "cam_rot": state.cam_rot},
-            out_of_view_s=self._out_frames / self.cfg.rates.camera_hz, crash=None, seed=self.cfg.seed)
+            out_of_view_s=self._out_frames / self.cfg.rates.camera_hz, crash=None, collision=None, seed=self.cfg.seed)
         self._truth_now = truth
         self._last_obs_value, self._last_info = obs, info
         return obs, info

@@ -177,10 +177,10 @@ def write_report(sweep: Sweep, records: list[dict], out: Path, planned: int | No
     if crashed:
         lines += ["## Crashed runs", "",
                   "Counted as failures over their planned frames (see the rule above), and as a loss at the crash in "
-                  "the survival curves.", "", "| tracker | seed | parameters | frames flown | error |",
-                  "|---|---|---|---|---|"]
+                  "the survival curves.", "", "| tracker | seed | parameters | frames flown | struck | error |",
+                  "|---|---|---|---|---|---|"]
         lines += [f"| `{r['tracker']}` | {r['seed']} | {r['params']} | {r['summary'].get('frames')}/"
-                  f"{r['summary'].get('frames_planned')} | {r.get('error')} |" for r in crashed]
+                  f"{r['summary'].get('frames_planned')} | {_struck_text(r)} | {r.get('error')} |" for r in crashed]
         lines.append("")
     if errors:
         lines += ["## Failed runs (errors)", "",
@@ -261,9 +261,17 @@ def _code_lines(path: Path) -> list[str]:
     return [text, ""]
 
 
+def _struck_text(rec: dict) -> str:
+    """What a crashed run struck and when (its summary's ``strike``), or "-" (the ground, a blow-up)."""
+    strike = (rec.get("summary") or {}).get("strike")
+    if not strike:
+        return "-"
+    return f"{strike['what']} ({strike['kind']}) at {strike['t_s']:.2f} s"
+
+
 def _crash_rule_lines(crashed: list[dict]) -> list[str]:
     return ["**Crashes count as failures.** A run that ended in `SimulationDiverged` (the vehicle hit the ground or "
-            "its physics blew up) is scored over its planned frames: the frames after the crash count as out of "
+            "its physics blew up) or `VehicleStruck` (it struck a solid, named in the crash table) is scored over its planned frames: the frames after the crash count as out of "
             "frame, with IoU 0 and an infinite centre error, in the in-frame ratio, precision and AUC; in the "
             "survival curves the crash is a loss at its time, never a censoring"
             + (f" ({len(crashed)} crashed run{'s' if len(crashed) != 1 else ''} here, listed at the end)."

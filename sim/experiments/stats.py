@@ -8,7 +8,9 @@ one (parameter set, seed).
 
 A run has one of three outcomes (:func:`outcome`). A *completed* run flew its
 planned frames. A *crashed* run ended in ``SimulationDiverged`` (the vehicle
-hit the ground, or its physics blew up): that is the worst result a tracker
+hit the ground, or its physics blew up) or ``VehicleStruck`` (it struck a
+building, a tree, a parked or moving car, street furniture or the target;
+its summary names what): that is the worst result a tracker
 can give, never a missing value, so its scores are counted over its *planned*
 frames, the frames after the crash out of frame with IoU 0 and centre error
 infinite (:func:`planned_value`), and the crash is an event at its time in the
@@ -45,7 +47,8 @@ _CHUNK = 1 << 16  # sign patterns evaluated per matrix product (memory bound: _C
 # ---------------------------------------------------------------- run outcomes
 
 COMPLETED, CRASHED, ERROR = "completed", "crashed", "error"
-CRASH_ERROR_PREFIX = "SimulationDiverged"  # how the runner names a flight that ended in a crash or a physics blow-up
+# how the runner names a flight that ended in a crash, a physics blow-up or a strike (str.startswith takes the tuple)
+CRASH_ERROR_PREFIX = ("SimulationDiverged", "VehicleStruck")
 PLANNED_METRICS = ("in_frame_ratio", "auc", "precision", "time_to_first_loss_s")  # what planned_value rescales
 
 
@@ -53,7 +56,7 @@ def outcome(rec: dict) -> str:
     """A sweep run record's outcome: :data:`COMPLETED`, :data:`CRASHED` or :data:`ERROR`.
 
     Crashed: the record has a summary and its error starts with
-    ``SimulationDiverged``. Completed: a summary and no error. Anything else
+    ``SimulationDiverged`` or ``VehicleStruck``. Completed: a summary and no error. Anything else
     (no summary, or another error such as an interruption) is an error.
     """
     summary, error = rec.get("summary"), rec.get("error")

@@ -293,8 +293,8 @@ def execute(spec: RunSpec, tracker_process: bool = True, reuse_builds: bool = Fa
     """Run one spec to completion and return its result record.
 
     A failing run is recorded, never raised: ``outcome`` is ``completed``,
-    ``crashed`` (the flight ended in ``SimulationDiverged``; its summary is
-    kept) or ``error`` (see :func:`sim.experiments.stats.outcome`). A run
+    ``crashed`` (the flight ended in ``SimulationDiverged`` or ``VehicleStruck``;
+    its summary is kept) or ``error`` (see :func:`sim.experiments.stats.outcome`). A run
     stopped by a signal raises ``KeyboardInterrupt`` instead: it has no
     record, and a later invocation runs it.
 

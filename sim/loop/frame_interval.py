@@ -19,7 +19,8 @@ from controllers.flight_stack import VehicleState
 
 from ..sensors.capture import Capture
 from ..sensors.truth import GroundTruth
-from ..world import SimulationDiverged, World
+from ..world import SimulationDiverged, VehicleStruck, World
+from ..world.strike import StrikeCheck
 from .jitter import JitterMeter
 
 # one control step's command: (control step index, vehicle state at its start) -> (motor thrusts (4,) N,
@@ -86,12 +87,16 @@ class FrameInterval:
     truth : GroundTruth
     jitter : JitterMeter, optional
         Gets the camera's rotation at every physics step.
+    strike : StrikeCheck, optional
+        Made by :meth:`StrikeCheck.of_world`: tests the vehicle's pose after
+        every control step's physics (None: the solids are ghosts).
     """
 
     def __init__(self, world: World, captures: Sequence[Capture], truth: GroundTruth,
-                 jitter: JitterMeter | None = None) -> None:
+                 jitter: JitterMeter | None = None, strike: StrikeCheck | None = None) -> None:
         rates = world.cfg.rates
         self.world, self.captures, self.truth, self.jitter = world, tuple(captures), truth, jitter
+        self.strike = strike
         self.camera_hz = rates.camera_hz
         self.ctrl_per_frame = rates.control_hz // rates.camera_hz
         self.phys_per_ctrl = rates.physics_hz // rates.control_hz
@@ -117,13 +122,22 @@ class FrameInterval:
         the dynamics, and they are read only by the next exposure's render
         and truth, which see the same poses as when they moved every step.
 
+        The strike check, when there is one, tests the pose after each
+        control step's physics at that step's end time, the movers where
+        their paths put them then (:meth:`StrikeCheck.check_flight`); its
+        time counts as physics.
+
         Raises
         ------
         SimulationDiverged
             After the physics steps of the control step that diverged (their
             camera samples still reach the jitter meter).
+        VehicleStruck
+            After the physics steps of the control step that ended in a solid
+            (a :class:`SimulationDiverged` too; its camera samples reach the
+            meter).
         """
-        w, dt, hook, cams = self.world, self.dt_ctrl, self._hook, self._camera_rots
+        w, dt, hook, cams, strike = self.world, self.dt_ctrl, self._hook, self._camera_rots, self.strike
         last = self.ctrl_per_frame - 1
         for c in range(self.ctrl_per_frame):
             step = k * self.ctrl_per_frame + c
@@ -143,6 +157,11 @@ class FrameInterval:
                 raise
             if cams is not None:
                 self.jitter.add_block(cams)
+            if strike is not None:
+                hit = strike.check_flight(w, (step + 1) * dt)
+                if hit is not None:
+                    times.physics_s += time.perf_counter() - tp
+                    raise VehicleStruck(hit)
             times.physics_s += time.perf_counter() - tp
 
     def expose(self, k: int) -> Exposure:

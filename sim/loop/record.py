@@ -105,6 +105,7 @@ class RunRecord:
         self.intrinsics = intrinsics
         self.events: list[dict] = []
         self.error: str | None = None
+        self.strike: dict | None = None  # what the vehicle struck (Strike.as_dict), when a strike ended the run
         self.wall_seconds = self.physics_seconds = 0.0
         self.jitter_rms_deg: float | None = None  # camera jitter above 15 Hz, deg RMS (vibration runs)
         self.jitter_hz: float | None = None  # its dominant frequency, Hz
@@ -287,6 +288,8 @@ def summarise(rec: RunRecord) -> dict:
         "events": rec.events,
         "error": rec.error,
     }
+    if rec.strike is not None:  # only then: the summaries of runs that struck nothing keep their keys
+        summary["strike"] = dict(rec.strike)
     for section in ("tracking", "closed_loop", "effort", "runtime", "disturbances"):
         summary[section] = {k: _none_if_nan(v) for k, v in summary[section].items()}
     return summary

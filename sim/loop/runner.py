@@ -15,7 +15,6 @@ import numpy as np
 
 from controllers.chase import standoff_error
 from controllers.flight_stack import FlightStack, Measurement, Platform, VehicleState
-from controllers.safety import Airspace
 from scenes.config import SceneConfig
 from tracker.errors import TrackerInputError
 from tracker.specs import build as build_tracker
@@ -24,7 +23,9 @@ from tracker.specs import resolve as resolve_tracker
 from ..sensors.camera import check_gl, intrinsics_of
 from ..sensors.capture import Capture
 from ..sensors.truth import GroundTruth
-from ..world import SimulationDiverged, World
+from ..world import SimulationDiverged, VehicleStruck, World
+from ..world.airspace import airspace_of_town
+from ..world.strike import StrikeCheck
 from .frame_interval import FlightTimes, FrameInterval
 from .frame_row import FrameRow
 from .jitter import JitterMeter
@@ -46,6 +47,7 @@ class RunOptions:
     onboard_speed: float = 1.0  # onboard computer slowness vs. this machine (2 = twice as slow)
     cn_table: object = "auto"  # Color Names table for CPCF-family trackers
     tracker_process: bool = True  # track in a second process while the next frame renders (latency >= 1 frame)
+    strike_check: bool = True  # a vehicle that enters a solid ends the run as a crash (off: solids are ghosts)
 
 
 @dataclass
@@ -87,16 +89,6 @@ def platform_of(world: World, K) -> Platform:
                     rotor_xy=world.rotors.positions, yaw_moment=world.rotors.yaw_moment,
                     max_rotor_thrust_n=world.rotors.max_thrust, fx=K.fx, fy=K.fy, cx=K.cx, cy=K.cy, width=K.width,
                     height=K.height, pan_range=tuple(world.pan_range), tilt_range=tuple(world.tilt_range))
-
-
-def airspace_of(world: World) -> Airspace:
-    """The town's ground extent and building footprints and heights as plain arrays."""
-    town = world.town
-    h = float(town.half_extent)
-    fp = np.array([[b.center[0] - b.size[0] / 2, b.center[0] + b.size[0] / 2, b.center[1] - b.size[1] / 2,
-                    b.center[1] + b.size[1] / 2] for b in town.buildings]).reshape(-1, 4)
-    roofs = np.array([b.size[2] for b in town.buildings], float)
-    return Airspace(bounds=np.array([-h, h, -h, h]), footprints=fp, roofs=roofs)
 
 
 def frame_row(*, k: int, t: float, truth, state: VehicleState, telemetry, result, confidence: float, chase,
@@ -185,10 +177,11 @@ class ClosedLoop:
         else:
             self.tracking = InlineTracker(build_tracker(source, cn_table=options.cn_table), spec=options.tracker)
         self.tracker = self.tracking  # name, deterministic, features and diagnostics, wherever it runs
-        self.stack = FlightStack(cfg.flight, platform_of(w, self.K), airspace_of(w), cfg.target.kind,
+        self.stack = FlightStack(cfg.flight, platform_of(w, self.K), airspace_of_town(w.town), cfg.target.kind,
                                  confidence_is_evidence=self.tracking.confidence_is_evidence)
         self.jitter = JitterMeter(w.dt) if w.vibration.active else None
-        self.interval = FrameInterval(w, [self.capture], self.truth, self.jitter)
+        strike = StrikeCheck.of_world(w, ground=False) if options.strike_check else None  # the ground: World.step
+        self.interval = FrameInterval(w, [self.capture], self.truth, self.jitter, strike)
         self.stop_requested = False  # set from a signal handler: the run ends cleanly at the next frame boundary
         self.record: RunRecord | None = None
 
@@ -231,6 +224,9 @@ class ClosedLoop:
                     self._finish(self._unfinished.pop(0), self.capture.bgr)
                 elif self._shown is not None:
                     np.copyto(self._shown, self.capture.bgr)
+        except VehicleStruck as exc:
+            rec.error = f"VehicleStruck: {exc}"
+            rec.strike = exc.strike.as_dict()
         except SimulationDiverged as exc:
             rec.error = f"SimulationDiverged: {exc}"
         except RecordWriteError as exc:  # a full disk ends the run; the rows written so far are kept

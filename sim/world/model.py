@@ -20,12 +20,31 @@ from .layout import build_town
 from .routes import random_walk_trajectory, scene_source, target_trajectory
 from .solids import Obstacles
 from .spec import GRAVITY, ROTOR_ANGLES_DEG, ROTOR_YAW_SIGN, SHADOW_BINS, Composition, build
-from .strike import check_start_position
+from .strike import Strike, check_start_position
 from .trajectory import PathTrajectory, TargetState
 
 
 class SimulationDiverged(RuntimeError):
     """The physics became invalid (NaN state, crash, instability)."""
+
+
+class VehicleStruck(SimulationDiverged):
+    """The vehicle's extent entered a solid (:class:`sim.world.strike.StrikeCheck`): the flight ends as a crash.
+
+    A divergence by type, so whatever ends a flight on one ends it on a
+    strike; the runner names it ``VehicleStruck`` and records the strike.
+
+    Parameters
+    ----------
+    strike : Strike
+        What was struck, when and where.
+    """
+
+    def __init__(self, strike: Strike) -> None:
+        p = strike.position
+        super().__init__(f"struck {strike.what} at t={strike.t:.3f} s, vehicle at "
+                         f"({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}) m")
+        self.strike = strike
 
 
 @dataclass(frozen=True)

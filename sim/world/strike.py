@@ -18,6 +18,7 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+import mujoco
 import numpy as np
 
 from scenes.config import SceneConfig, VehicleConfig
@@ -139,39 +140,41 @@ class StrikeCheck:
         self._build_grid()
 
     def _build_grid(self) -> None:
-        """Per grid cell, the solids whose grown horizontal bound reaches into it."""
-        empty = np.zeros(0, np.int64)
+        """Per grid cell, the solids whose grown horizontal bound reaches into it, as plain Python tuples.
+
+        A cell holds a few solids: testing them one by one in Python costs
+        less than numpy's per-call overhead on arrays that small.
+        """
+        self._origin, self._n, self._cells = (0.0, 0.0), (0, 0), []
         if not len(self._radius):
-            self._origin, self._n, self._cells = np.zeros(2), (0, 0), []
             return
         lo = (self._centres - self._bound[:, None]).min(axis=0)
         hi = (self._centres + self._bound[:, None]).max(axis=0)
         n = np.maximum(np.ceil((hi - lo) / _CELL_M).astype(int), 1)
-        cells: list[list[int]] = [[] for _ in range(int(n[0] * n[1]))]
+        cells: list[list[tuple]] = [[] for _ in range(int(n[0] * n[1]))]
         first = np.floor((self._centres - self._bound[:, None] - lo) / _CELL_M).astype(int).clip(0, n - 1)
         last = np.floor((self._centres + self._bound[:, None] - lo) / _CELL_M).astype(int).clip(0, n - 1)
         for i in range(len(self._radius)):
+            entry = (i, float(self._centres[i, 0]), float(self._centres[i, 1]), float(self._bound[i]) ** 2,
+                     float(self._zlo[i]), float(self._zhi[i]))
             for ix in range(first[i, 0], last[i, 0] + 1):
                 for iy in range(first[i, 1], last[i, 1] + 1):
-                    cells[ix * n[1] + iy].append(i)
-        self._origin, self._n = lo, (int(n[0]), int(n[1]))
-        self._cells = [np.array(c, np.int64) if c else empty for c in cells]
+                    cells[ix * n[1] + iy].append(entry)
+        self._origin, self._n = (float(lo[0]), float(lo[1])), (int(n[0]), int(n[1]))
+        self._cells = [tuple(c) for c in cells]
 
-    def _candidates(self, position: np.ndarray) -> np.ndarray:
-        """Indices of the solids whose grown bounding cylinder holds ``position`` (3,)."""
+    def _candidates(self, position: np.ndarray) -> list[int]:
+        """Indices of the solids whose grown bounding cylinder holds ``position`` (3,), in increasing order."""
         nx, ny = self._n
         if not nx:
-            return np.zeros(0, np.int64)
-        ix = int(math.floor((position[0] - self._origin[0]) / _CELL_M))
-        iy = int(math.floor((position[1] - self._origin[1]) / _CELL_M))
+            return []
+        x, y, z = float(position[0]), float(position[1]), float(position[2])
+        ix = math.floor((x - self._origin[0]) / _CELL_M)
+        iy = math.floor((y - self._origin[1]) / _CELL_M)
         if not (0 <= ix < nx and 0 <= iy < ny):
-            return np.zeros(0, np.int64)
-        cand = self._cells[ix * ny + iy]
-        if not len(cand):
-            return cand
-        d = np.hypot(self._centres[cand, 0] - position[0], self._centres[cand, 1] - position[1])
-        z = position[2]
-        return cand[(d < self._bound[cand]) & (z > self._zlo[cand]) & (z < self._zhi[cand])]
+            return []
+        return [i for i, cx, cy, b2, zlo, zhi in self._cells[ix * ny + iy]
+                if zlo < z < zhi and (cx - x) ** 2 + (cy - y) ** 2 < b2]
 
     @classmethod
     def of_world(cls, world: "World", *, ground: bool = True, margin_m: float = 0.0) -> "StrikeCheck":
@@ -192,7 +195,63 @@ class StrikeCheck:
             [TARGET_BOUNDS["person"]] * n_people
         check._mover_half = np.array([h for h, _ in bounds], float).reshape(-1, 3)
         check._mover_dz = np.array([cz for _, cz in bounds], float)
+        check._paths = (world.target_path,) + tuple(path for _, path in world.traffic)
+        # the heights each mover's box takes anywhere on its path, grown by the vehicle's reach: a vehicle outside
+        # them cannot touch it, and its path is not evaluated
+        z = np.array([(float(p.curve[:, 2].min()), float(p.curve[:, 2].max())) for p in check._paths]).reshape(-1, 2)
+        grow = check.reach + check.margin
+        check._mover_zlo = z[:, 0] + check._mover_dz - check._mover_half[:, 2] - grow
+        check._mover_zhi = z[:, 1] + check._mover_dz + check._mover_half[:, 2] + grow
+        check._reach_lo = float(check._mover_zlo.min(initial=math.inf))
+        check._reach_hi = float(check._mover_zhi.max(initial=-math.inf))
+        check._rot9 = np.empty(9)
         return check
+
+    def movers_at(self, t: float, height: float | None = None) -> np.ndarray | None:
+        """(M, 7) the movers' boxes at time ``t`` from their paths (as :meth:`movers`), without moving any body.
+
+        Only for a check made by :meth:`of_world`. With ``height`` (the
+        vehicle's, m), a mover whose path never brings its box within the
+        vehicle's reach of it is not evaluated: its row lies out of reach
+        (centre z infinite), and None comes back when every row would.
+        """
+        if self._mocap is None:
+            raise ValueError("StrikeCheck.movers_at needs a check made by StrikeCheck.of_world")
+        if height is None:
+            rows = range(len(self._paths))
+        elif not self._reach_lo < height < self._reach_hi:
+            return None
+        else:
+            rows = np.flatnonzero((self._mover_zlo < height) & (height < self._mover_zhi))
+            if not len(rows):
+                return None
+        out = np.empty((len(self._paths), 7))
+        out[:, :2] = 0.0
+        out[:, 2] = math.inf
+        out[:, 3:6] = self._mover_half
+        out[:, 6] = 0.0
+        for i in rows:
+            st = self._paths[i].state(t)
+            out[i, :3] = st.position
+            out[i, 2] += self._mover_dz[i]
+            out[i, 6] = st.yaw
+        return out
+
+    def check_flight(self, world: "World", t: float) -> Strike | None:
+        """The strike of the world's vehicle as its physics state stands, at sim time ``t`` (s), or None.
+
+        Only for a check made by :meth:`of_world`. The pose is read from
+        ``qpos`` (``xmat`` lags a physics step behind ``mj_step``) and the
+        movers from their paths at ``t`` (:meth:`movers_at`): their bodies
+        move only when a frame is rendered, and the render state is left
+        alone.
+        """
+        q = world.data.qpos
+        movers = self.movers_at(t, float(q[2]))
+        if movers is None and not self.ground and not self._candidates(q[0:3]):
+            return None  # open air, the usual case: no rotation needed
+        mujoco.mju_quat2Mat(self._rot9, q[3:7])
+        return self.check(t, q[0:3], self._rot9.reshape(3, 3), movers)
 
     def movers(self, world: "World") -> np.ndarray:
         """(M, 7) the movers' boxes now (centre x, y, z, half x, y, z m, yaw rad), from the world's mocap poses.
@@ -236,7 +295,8 @@ class StrikeCheck:
         position = np.asarray(position, float)
         pts = None
         cand = self._candidates(position)
-        if len(cand):
+        if cand:
+            cand = np.array(cand, np.int64)
             pts = position + self.extent @ np.asarray(rotation, float).T
             inside = self.obstacles.inside(np.broadcast_to(pts, (len(cand),) + pts.shape), cand, self.margin)
             rows = np.flatnonzero(inside.any(axis=1))

@@ -168,6 +168,52 @@ def test_random_and_diving_actions_never_fly_below_the_floor():
     env.close()
 
 
+def _building_run(avoid: str, frames: int):
+    """The env flown forward at 3 m/s from 5 m before a building's side, 6 m up, with ``avoid``; its infos."""
+    from sim.world.solids import Obstacles
+    from sim.world.strike import vehicle_extent
+
+    from tests.sim.strike_paths import approach
+
+    probe = _env()
+    probe.reset()
+    ob = Obstacles.of_town(probe.world.town)
+    i, start, yaw = approach(ob, None, "building", vehicle_extent(probe.cfg.vehicle), height=6.0, run_up=5.0)
+    speed = probe.action_scale.horizontal_speed
+    probe.close()
+    env = _env(overrides={"duration_s": 8.0, "flight.safety.avoid": avoid, "vehicle.start_pos_m": list(start),
+                          "vehicle.start_yaw_deg": math.degrees(yaw)}, lost_after_s=1e9)
+    env.reset()
+    action = np.zeros(6, np.float32)
+    action[2] = 3.0 / speed
+    steps = []
+    for _ in range(frames):
+        _, reward, term, trunc, info = env.step(action)
+        steps.append((reward, term, trunc, info))
+        if term or trunc:
+            break
+    env.close()
+    return ob.names[i], steps
+
+
+@pytest.mark.rendering
+def test_flown_into_a_building_with_no_obstacle_rule_the_episode_ends_naming_it():
+    name, steps = _building_run("none", 120)
+    reward, term, trunc, info = steps[-1]
+    assert term and not trunc and len(steps) < 120
+    assert info["collision"] == name and info["crash"].startswith(f"struck {name} at t=")
+    assert reward == -RewardWeights().crash
+    assert all(s[3]["collision"] is None and s[3]["crash"] is None for s in steps[:-1])
+
+
+@pytest.mark.rendering
+def test_the_envelope_keeps_the_same_commands_out_of_the_building():
+    name, steps = _building_run("all", 120)  # four seconds: the flight above went in after two
+    assert len(steps) == 120 and not any(s[1] for s in steps)
+    assert all(s[3]["collision"] is None and s[3]["crash"] is None for s in steps)
+    assert any(s[3]["envelope_override"] for s in steps)  # it was held back: stopped, climbed over the roof
+
+
 # ------------------------------------------------------------------ reward
 def test_reward_terms():
     w = RewardWeights()

@@ -27,7 +27,9 @@ from sim.loop.runner import ClosedLoop, RunOptions, platform_of
 from sim.world.airspace import airspace_of_town
 from sim.world.model import World
 from sim.world.solids import TARGET_BOUNDS, Obstacles
-from sim.world.strike import StrikeCheck, vehicle_extent
+from sim.world.strike import vehicle_extent
+
+from tests.sim.strike_paths import approach, clearance_of
 
 # chase_car at 160x120, the target parked at its first waypoint, one parked car (and one driving, as
 # distractor_cars = 2 makes), nobody walking; the envelope's obstacle rule off and its floor at 1 m
@@ -36,8 +38,6 @@ SCENE = {"camera.width": 160, "camera.height": 120, "environment.texture_px": 25
          "target.trajectory.speed_profile": [[0.0, 0.0]], "flight.safety.avoid": "none",
          "flight.safety.min_height_m": 1.0}
 SPEED_MPS = 3.0  # forward command, m/s
-RUN_UP_M = 3.0  # from the vehicle's reach to the solid's surface at the start, m
-CLEAR_M = 0.3  # nothing else comes this close along the line before the aimed solid
 
 
 class _Scripted(ClosedLoop):
@@ -66,81 +66,11 @@ def town():
     return w.town, Obstacles.of_town(w.town), box
 
 
-def _level(yaw: float) -> np.ndarray:
-    c, s = math.cos(yaw), math.sin(yaw)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
-
-
-def _clearance(ob: Obstacles, i: int, pts: np.ndarray) -> float:
-    """Signed clearance of the points (K, 3) from solid ``i``'s exact shape: < 0 when one is inside, m-like."""
-    nb, nc = len(ob.boxes), len(ob.cylinders)
-    if i < nb:
-        cx, cy, cz, hx, hy, hz, yaw = ob.boxes[i]
-        c, s = math.cos(yaw), math.sin(yaw)
-        rel = pts - [cx, cy, cz]
-        lx, ly = c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]
-        return float(np.max([np.abs(lx) - hx, np.abs(ly) - hy, np.abs(rel[:, 2]) - hz], axis=0).min())
-    if i < nb + nc:
-        x, y, r, lo, hi = ob.cylinders[i - nb]
-        rho = np.hypot(pts[:, 0] - x, pts[:, 1] - y)
-        return float(np.max([rho - r, lo - pts[:, 2], pts[:, 2] - hi], axis=0).min())
-    e = ob.ellipsoids[i - nb - nc]
-    q = (pts - e[:3]) / e[3:6]
-    return float((np.sqrt(np.einsum("kd,kd->k", q, q)) - 1.0).min())
-
-
-def _approach(ob: Obstacles, target_box: np.ndarray, kind: str):
-    """The first solid of ``kind`` (in index order) with a clear straight approach: (index, start (3,), yaw).
-
-    The vehicle flies level along its heading; at the start its reach is
-    :data:`RUN_UP_M` from the solid, and along the line no other solid and
-    not the parked target comes within :data:`CLEAR_M` before it.
-    """
-    ext = vehicle_extent(load_scene("chase_car", SCENE).vehicle)
-    guard = StrikeCheck(ob, ext, ["the target"], ["target"], ground=False, margin_m=CLEAR_M)
-    exact = StrikeCheck(ob, ext, ground=False)
-    one_point = StrikeCheck(ob, np.zeros((1, 3)), ground=False)
-    centres, z_range = ob.centres_xy(), ob.z_range()
-    nb, nc = len(ob.boxes), len(ob.cylinders)
-    for i in (j for j, k in enumerate(ob.kinds) if k == kind):
-        if kind == "building":
-            z, yaws = 4.0, [0.0, math.pi / 2, math.pi, -math.pi / 2]
-            if z_range[i, 1] < z + 2.0:
-                continue
-        elif kind == "parked car":
-            z, yaw0 = 1.0, float(ob.boxes[i, 6])
-            yaws = [yaw0 + math.pi / 2, yaw0 - math.pi / 2]  # at its long side
-        elif kind == "trunk":
-            z, yaws = 1.2, [k * math.pi / 4 for k in range(8)]
-        else:
-            z, yaws = float(ob.ellipsoids[i - nb - nc, 2]), [k * math.pi / 4 for k in range(8)]
-        for yaw in yaws:
-            u = np.array([math.cos(yaw), math.sin(yaw), 0.0])
-            centre = np.array([*centres[i], z])
-            # the surface along the line, from the centre outwards
-            s = np.arange(0.0, 30.0, 0.01)
-            inside = np.array([one_point.check(0.0, centre - d * u, np.eye(3)) is not None for d in s])
-            if not inside[0]:
-                continue
-            surface = s[np.argmin(inside)]
-            start = centre - (surface + exact.reach + RUN_UP_M) * u
-            rot = _level(yaw)
-            first = None
-            for d in np.arange(0.0, RUN_UP_M + exact.reach + 0.2, 0.02):
-                hit = guard.check(0.0, start + d * u, rot, target_box)
-                if hit is not None:
-                    first = hit.what
-                    break
-            if first == ob.names[i]:
-                return i, start, yaw
-    raise AssertionError(f"no clear approach to any {kind} in the town")
-
-
 @pytest.mark.rendering
 @pytest.mark.parametrize("kind", ["building", "trunk", "canopy", "parked car"])
 def test_a_straight_flight_into_the_solid_crashes_naming_it_within_a_control_step(town, kind):
     _, ob, target_box = town
-    i, start, yaw = _approach(ob, target_box, kind)
+    i, start, yaw = approach(ob, target_box, kind, vehicle_extent(load_scene("chase_car", SCENE).vehicle))
     cfg = load_scene("chase_car", {**SCENE, "vehicle.start_pos_m": [float(v) for v in start],
                                    "vehicle.start_yaw_deg": math.degrees(yaw)})
     loop = _Scripted(cfg, [SPEED_MPS, 0.0, 0.0])
@@ -157,7 +87,7 @@ def test_a_straight_flight_into_the_solid_crashes_naming_it_within_a_control_ste
 
     def clearance(q: np.ndarray) -> float:
         mujoco.mju_quat2Mat(rot9, q[3:7])
-        return _clearance(ob, i, q[0:3] + ext @ rot9.reshape(3, 3).T)
+        return clearance_of(ob, i, q[0:3] + ext @ rot9.reshape(3, 3).T)
 
     dt = 1.0 / cfg.rates.control_hz
     t_prev, q_prev = loop.poses[-1]  # the last control step's start: the check after it found open air

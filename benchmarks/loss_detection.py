@@ -18,7 +18,9 @@ seed, closed loop, and scores each run against the projected truth box:
   target (IoU >= 0.3). Target: none;
 - a *false recovery* is a recovery declared on a frame whose box does not
   (IoU < 0.1). Target: none;
-- the lowest altitude of the vehicle. Target: nothing below 4 m.
+- the lowest altitude of the vehicle. Target: nothing below 4 m;
+- *struck*: the runs that ended striking a solid (a building, a tree, a car,
+  street furniture, the target: ``VehicleStruck``, a crash). Target: none.
 
 The table also counts all recoveries, and those onto the target (IoU >= 0.3),
 since a policy that never recovers would meet the targets too.
@@ -142,6 +144,7 @@ def run_case(scene: str, tracker: str, seed: int, duration: float, out: str | No
     t = np.asarray(probe.t)
     scores = score_run(t, np.asarray(probe.iou, float), np.asarray(probe.lost, bool), probe.events)
     return {"scene": scene, "tracker": tracker, "seed": seed, "frames": len(t), "error": rec.error,
+            "struck": rec.strike["what"] if rec.strike is not None else None,
             "min_z": min(probe.z) if probe.z else math.nan,
             "in_frame": float(np.mean(probe.in_frame)) if probe.in_frame else math.nan,
             "wall_s": rec.wall_seconds, **scores}
@@ -167,7 +170,7 @@ RUN_HEADER = (f"{'scene':16s} {'tracker':9s} {'seed':>4s} {'frames':>6s} {'infra
 def table(rows: list[dict]) -> tuple[str, bool]:
     """The markdown table per scene and tracker (seeds pooled), and whether every target is met."""
     lines = ["| scene | tracker | real losses: declared after (s) | false alarms | false recoveries | lowest altitude (m) "
-             "| recoveries (on target) |", "|---|---|---|---|---|---|---|"]
+             "| struck | recoveries (on target) |", "|---|---|---|---|---|---|---|---|"]
     ok = True
     for scene in dict.fromkeys(r["scene"] for r in rows):
         for tracker in dict.fromkeys(r["tracker"] for r in rows if r["scene"] == scene):
@@ -177,6 +180,7 @@ def table(rows: list[dict]) -> tuple[str, bool]:
             fr = sum(len(r["false_recoveries"]) for r in rs)
             low = min(r["min_z"] for r in rs)
             errors = [r["error"] for r in rs if r["error"]]
+            struck = sum(r.get("struck") is not None for r in rs)  # runs that ended in a strike (their error says what)
             ok &= all(a <= TARGET_DECLARED_S for a in after) and not fa and not fr and low >= FLOOR_M and not errors
             within = sum(a <= TARGET_DECLARED_S for a in after)
             lost_txt = (f"{len(after)}, {within} within {TARGET_DECLARED_S:g} s: max {_fmt(max(after))}, "
@@ -184,7 +188,7 @@ def table(rows: list[dict]) -> tuple[str, bool]:
             rec = sum(r["recoveries"] for r in rs)
             on = sum(r.get("recoveries_on_target", 0) for r in rs)
             lines.append(f"| `{scene}` | `{tracker}` | {lost_txt} | {fa} | {fr} | {low:.1f}"
-                         f"{' (' + '; '.join(errors) + ')' if errors else ''} | {rec} ({on}) |")
+                         f"{' (' + '; '.join(errors) + ')' if errors else ''} | {struck} | {rec} ({on}) |")
     return "\n".join(lines), ok
 
 
@@ -239,7 +243,7 @@ def main() -> int:
     print()
     print(text)
     print(f"\ntargets (every real loss declared within {TARGET_DECLARED_S} s, no false alarm, no false recovery, "
-          f"nothing below {FLOOR_M} m, no crash): {'met' if ok else 'MISSED'}")
+          f"nothing below {FLOOR_M} m, no crash, nothing struck): {'met' if ok else 'MISSED'}")
     return 0 if ok else 1
 
 

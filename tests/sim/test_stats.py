@@ -216,6 +216,9 @@ def test_outcome_tells_a_crash_from_an_error():
         == stats.CRASHED
     assert stats.outcome(_run("a", 1, summary=False, error="AssetError: NanoTrack weights not found")) == stats.ERROR
     assert stats.outcome(_run("a", 1, frames=40, error="interrupted")) == stats.ERROR  # not a result either
+    struck = _run("a", 1, frames=60, error="VehicleStruck: struck tree 3 trunk (at (1.0, 2.0)) at t=2.008 s")
+    assert stats.outcome(struck) == stats.CRASHED  # a strike is a crash: the worst outcome, over the planned frames
+    assert stats.planned_value(struck, "in_frame_ratio") == pytest.approx(60 / 300)
     assert not stats.has_result(None) and stats.has_result(_run("a", 1, frames=9, error="SimulationDiverged: NaN"))
 
 

@@ -17,13 +17,34 @@ from ..seeds import stream
 
 from . import models
 from .layout import build_town
-from .routes import random_walk_trajectory, target_trajectory
+from .routes import random_walk_trajectory, scene_source, target_trajectory
+from .solids import Obstacles
 from .spec import GRAVITY, ROTOR_ANGLES_DEG, ROTOR_YAW_SIGN, SHADOW_BINS, Composition, build
+from .strike import Strike, check_start_position
 from .trajectory import PathTrajectory, TargetState
 
 
 class SimulationDiverged(RuntimeError):
     """The physics became invalid (NaN state, crash, instability)."""
+
+
+class VehicleStruck(SimulationDiverged):
+    """The vehicle's extent entered a solid (:class:`sim.world.strike.StrikeCheck`): the flight ends as a crash.
+
+    A divergence by type, so whatever ends a flight on one ends it on a
+    strike; the runner names it ``VehicleStruck`` and records the strike.
+
+    Parameters
+    ----------
+    strike : Strike
+        What was struck, when and where.
+    """
+
+    def __init__(self, strike: Strike) -> None:
+        p = strike.position
+        super().__init__(f"struck {strike.what} at t={strike.t:.3f} s, vehicle at "
+                         f"({p[0]:.2f}, {p[1]:.2f}, {p[2]:.2f}) m")
+        self.strike = strike
 
 
 @dataclass(frozen=True)
@@ -160,6 +181,7 @@ def _static_build(cfg: SceneConfig) -> tuple[_StaticBuild, bool]:
                       n_styles=len(models.CAR_STYLES),
                       lookalike=(tuple(cfg.target.color), target_style) if cfg.target.kind == "car" else None)
     target_path = target_trajectory(cfg, town, target_rng)  # before the model: it may unpark cars
+    check_start_position(cfg, Obstacles.of_town(town), scene_source(cfg))
     spec, composition = build(cfg, town, compose_rng, tex_rng, target_style)
     try:
         model = spec.compile()

@@ -102,6 +102,11 @@ class Judgement:
     new_candidate: bool = False
 
 
+def _norm(v: np.ndarray) -> float:
+    """np.linalg.norm of a vector (its own sqrt of numpy's dot), without its argument handling."""
+    return math.sqrt(v.dot(v))
+
+
 def unit_confidence(value: float) -> float:
     """A confidence clipped to [0, 1], NaN as 0."""
     v = float(value)
@@ -150,8 +155,8 @@ class MeasurementJudge:
         self._anchor: tuple[float, np.ndarray] | None = None  # (frame time, estimate) at the loss
         self._extent_m = math.nan  # the target's apparent size (box extent at its range) while tracked, m
         self._seen_moving = False  # the target estimate has moved clearly (found/lost trackers' stop check)
-        # (frame time, filter velocity, its standard deviation) at each accepted measurement
-        self._vel_history: deque[tuple[float, np.ndarray, float]] = deque()
+        # (frame time, filter velocity, its standard deviation, its speed) at each accepted measurement
+        self._vel_history: deque[tuple[float, np.ndarray, float, float]] = deque()
         self.nis = math.nan  # normalised innovation squared of the latest measurement (chi-square, 3 dof)
 
     @property
@@ -282,26 +287,28 @@ class MeasurementJudge:
         while hist and frame_time - hist[0][0] > lp.accel_window_s:
             hist.popleft()
         v = self.kf.x[3:6]
-        for t_ref, v_ref, sigma_ref in hist:  # every span from a quarter of the window up to the window
+        v_speed = _norm(v)
+        quarter = 0.25 * lp.accel_window_s
+        limits, max_accel = self.target.velocity_change_limits, self.target.max_accel_mps2
+        for t_ref, v_ref, sigma_ref, speed in hist:  # every span from a quarter of the window up to the window
             age = frame_time - t_ref
-            if age < 0.25 * lp.accel_window_s:
+            if age < quarter:
                 break
-            speed = float(np.linalg.norm(v_ref))
-            along_max, across_max = self.target.velocity_change_limits(speed, age)
+            along_max, across_max = limits(speed, age)
             tol = lp.accel_slack_mps + sigma_ref
-            dv = v - v_ref
             # the speed itself changes by at most the along-path limit, whatever the turn
-            physical = abs(float(np.linalg.norm(v)) - speed) <= self.target.max_accel_mps2 * age + tol
+            physical = abs(v_speed - speed) <= max_accel * age + tol
             if physical and speed > sigma_ref:
+                dv = v - v_ref
                 along = float(dv @ v_ref) / speed
-                across = float(np.linalg.norm(dv - along * v_ref / speed))
-                physical = abs(along) <= along_max + tol and across <= across_max + tol
+                physical = abs(along) <= along_max + tol and _norm(dv - along * v_ref / speed) <= across_max + tol
             elif physical:
-                physical = float(np.linalg.norm(dv)) <= along_max + tol
+                physical = _norm(v - v_ref) <= along_max + tol
             if not physical:
                 self.kf.x, self.kf.P = x, P
                 return "implausible: acceleration"
-        hist.append((frame_time, self.kf.x[3:6].copy(), math.sqrt(float(np.trace(self.kf.P[3:6, 3:6])) / 3)))
+        v_now = self.kf.x[3:6].copy()
+        hist.append((frame_time, v_now, math.sqrt(float(np.trace(self.kf.P[3:6, 3:6])) / 3), _norm(v_now)))
         return "ok"
 
     def _fuse(self, kf: ConstantVelocityKF, position: np.ndarray, std: float) -> None:

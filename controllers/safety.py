@@ -7,6 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .path_floor import PathFloor
+
 
 @dataclass(frozen=True, kw_only=True)
 class SafetyParams:
@@ -76,6 +78,7 @@ class SafetyEnvelope:
         tm = params.target_margin_m
         self.target_box = np.array([b[0] + tm, b[1] - tm, b[2] + tm, b[3] - tm])
         self._samples = np.linspace(0.0, 1.0, 9)
+        self._path_floor = PathFloor(airspace.footprints, airspace.roofs, params.building_margin_m, self._samples)
         self.reset()
 
     def reset(self) -> None:
@@ -98,8 +101,8 @@ class SafetyEnvelope:
 
     def min_altitude(self, start_xy: np.ndarray, end_xy: np.ndarray) -> float:
         """Lowest allowed altitude on the straight path between two points (2,), m."""
-        pts = start_xy[None, :] + self._samples[:, None] * (end_xy - start_xy)[None, :]
-        return float(self.airspace.floor(pts, self.params.building_margin_m).max()) + self.params.min_height_m
+        # = airspace.floor(the sampled path, building_margin_m).max(), bit for bit, without the array overhead
+        return self._path_floor.highest(start_xy, end_xy) + self.params.min_height_m
 
     def apply(self, pos_sp: np.ndarray, vel_ff: np.ndarray, vehicle_pos: np.ndarray, vehicle_vel: np.ndarray,
               dt: float) -> tuple[np.ndarray, np.ndarray]:

@@ -69,38 +69,58 @@ class PositionController:
 
     def update(self, pos_sp: np.ndarray, vel_ff: np.ndarray, yaw_sp: float, pos: np.ndarray, vel: np.ndarray,
                dt: float) -> AttitudeTarget:
-        """Compute thrust and attitude set-points (world frame, SI)."""
+        """Compute thrust and attitude set-points (world frame, SI).
+
+        Written on Python floats (a control step's 3-vectors are too small for
+        numpy's per-call overhead): the same floating-point operations in the
+        same order as the array formulas, so the results are bit-identical;
+        the norms stay numpy's ``dot`` (``np.linalg.norm``'s own) and the
+        hypotenuses ``np.hypot``.
+        """
         g = self.gains
-        vel_sp = np.asarray(g.pos_kp) * (pos_sp - pos) + vel_ff
-        speed = float(np.hypot(vel_sp[0], vel_sp[1]))
+        kp = g.pos_kp
+        (sx, sy, sz), (fx, fy, fz), (px, py, pz), (vx, vy, vz) = (_floats(pos_sp), _floats(vel_ff), _floats(pos),
+                                                                  _floats(vel))
+        wx, wy, wz = kp[0] * (sx - px) + fx, kp[1] * (sy - py) + fy, kp[2] * (sz - pz) + fz  # velocity set-point
+        speed = float(_hypot(wx, wy))
         if speed > g.max_speed_mps:
-            vel_sp[:2] *= g.max_speed_mps / speed
-        vel_sp[2] = min(max(vel_sp[2], -g.max_descent_mps), g.max_climb_mps)
-        err = vel_sp - vel
-        acc = np.array([self._vel[i].update(err[i], dt, measurement=vel[i]) for i in range(3)])
-        horiz = float(np.hypot(acc[0], acc[1]))
+            s = g.max_speed_mps / speed
+            wx, wy = wx * s, wy * s
+        wz = min(max(wz, -g.max_descent_mps), g.max_climb_mps)
+        pid = self._vel
+        ax = pid[0].update(wx - vx, dt, measurement=vx)
+        ay = pid[1].update(wy - vy, dt, measurement=vy)
+        az = pid[2].update(wz - vz, dt, measurement=vz)
+        horiz = float(_hypot(ax, ay))
         if horiz > g.max_accel_mps2:
-            acc[:2] *= g.max_accel_mps2 / horiz
-        force = self.mass * (acc + np.array([0.0, 0.0, GRAVITY]))
-        force[2] = max(force[2], 0.2 * self.mass * GRAVITY)
+            s = g.max_accel_mps2 / horiz
+            ax, ay = ax * s, ay * s
+        m = self.mass
+        fx, fy, fz = m * (ax + 0.0), m * (ay + 0.0), m * (az + GRAVITY)
+        fz = max(fz, 0.2 * m * GRAVITY)
         # tilt limit: keep the vertical component, shrink the horizontal one
-        max_h = force[2] * math.tan(math.radians(g.max_tilt_deg))
-        fh = float(np.hypot(force[0], force[1]))
+        max_h = fz * math.tan(math.radians(g.max_tilt_deg))
+        fh = float(_hypot(fx, fy))
         if fh > max_h:
-            force[:2] *= max_h / fh
+            s = max_h / fh
+            fx, fy = fx * s, fy * s
             fh = max_h
-        if math.hypot(fh, force[2]) > self.max_force:
+        if math.hypot(fh, fz) > self.max_force:
             # thrust saturates: keep what holds the altitude, give up horizontal force
-            force[2] = min(force[2], self.max_force)
-            room = math.sqrt(max(self.max_force**2 - force[2] ** 2, 0.0))
+            fz = min(fz, self.max_force)
+            room = math.sqrt(max(self.max_force**2 - fz**2, 0.0))
             if fh > room:
-                force[:2] *= room / fh
-        z_b = force / np.linalg.norm(force)
-        x_c = np.array([math.cos(yaw_sp), math.sin(yaw_sp), 0.0])
-        y_b = np.cross(z_b, x_c)
-        y_b /= np.linalg.norm(y_b)
-        x_b = np.cross(y_b, z_b)
-        return AttitudeTarget(thrust=float(np.linalg.norm(force)), rotation=np.column_stack([x_b, y_b, z_b]), accel=acc)
+                s = room / fh
+                fx, fy = fx * s, fy * s
+        thrust = _norm3(fx, fy, fz)
+        zx, zy, zz = fx / thrust, fy / thrust, fz / thrust
+        cx, cy = math.cos(yaw_sp), math.sin(yaw_sp)  # x_c = (cx, cy, 0)
+        yx, yy, yz = _cross(zx, zy, zz, cx, cy, 0.0)
+        n = _norm3(yx, yy, yz)
+        yx, yy, yz = yx / n, yy / n, yz / n
+        xx, xy, xz = _cross(yx, yy, yz, zx, zy, zz)
+        rotation = np.array([[xx, yx, zx], [xy, yy, zy], [xz, yz, zz]])
+        return AttitudeTarget(thrust=thrust, rotation=rotation, accel=np.array([ax, ay, az]))
 
 
 class AttitudeController:
@@ -119,6 +139,8 @@ class AttitudeController:
         self._rate = [PID(PIDGains(kp=gains.rate_kp[i], ki=gains.rate_ki[i], kd=gains.rate_kd[i],
                                    integral_limit=5.0, output_limit=80.0)) for i in range(3)]
         self._max_rate = np.radians(gains.max_rate_dps)
+        self._max_rate_list = self._max_rate.tolist()  # the same values as Python floats
+        self._inertia_list = self.inertia.tolist()
 
     def reset(self) -> None:
         for p in self._rate:
@@ -126,15 +148,27 @@ class AttitudeController:
 
     def rate_setpoint(self, rot_sp: np.ndarray, rot: np.ndarray) -> np.ndarray:
         """Body-rate set-point (3,), rad/s, from the geometric attitude error."""
-        e = 0.5 * (rot_sp.T @ rot - rot.T @ rot_sp)
-        err = np.array([e[2, 1], e[0, 2], e[1, 0]])
-        return np.clip(-np.asarray(self.gains.att_kp) * err, -self._max_rate, self._max_rate)
+        return np.array(self._rate_setpoint(rot_sp, rot))
+
+    def _rate_setpoint(self, rot_sp: np.ndarray, rot: np.ndarray) -> tuple[float, float, float]:
+        # e = 0.5 (R_sp^T R - R^T R_sp), its vee (e21, e02, e10); the products stay numpy's matmul
+        a, b = (rot_sp.T @ rot).tolist(), (rot.T @ rot_sp).tolist()
+        kp, hi = self.gains.att_kp, self._max_rate_list
+        return (_clip(-kp[0] * (0.5 * (a[2][1] - b[2][1])), -hi[0], hi[0]),
+                _clip(-kp[1] * (0.5 * (a[0][2] - b[0][2])), -hi[1], hi[1]),
+                _clip(-kp[2] * (0.5 * (a[1][0] - b[1][0])), -hi[2], hi[2]))
 
     def update(self, rot_sp: np.ndarray, rot: np.ndarray, rates: np.ndarray, dt: float) -> np.ndarray:
-        """Body torque (3,), N m."""
-        sp = self.rate_setpoint(rot_sp, rot)
-        alpha = np.array([self._rate[i].update(sp[i] - rates[i], dt, measurement=rates[i]) for i in range(3)])
-        return self.inertia * alpha + np.cross(rates, self.inertia * rates)
+        """Body torque (3,), N m: inertia times the rate PIDs' acceleration, plus the gyroscopic w x (I w)."""
+        sx, sy, sz = self._rate_setpoint(rot_sp, rot)
+        wx, wy, wz = _floats(rates)
+        pid = self._rate
+        ax = pid[0].update(sx - wx, dt, measurement=wx)
+        ay = pid[1].update(sy - wy, dt, measurement=wy)
+        az = pid[2].update(sz - wz, dt, measurement=wz)
+        ix, iy, iz = self._inertia_list
+        cx, cy, cz = _cross(wx, wy, wz, ix * wx, iy * wy, iz * wz)
+        return np.array([ix * ax + cx, iy * ay + cy, iz * az + cz])
 
 
 class Mixer:
@@ -155,6 +189,8 @@ class Mixer:
         self.allocation = np.vstack([np.ones(4), pos[:, 1], -pos[:, 0], np.asarray(yaw_moment, float)])
         self.inverse = np.linalg.inv(self.allocation)
         self.max_thrust = max_thrust
+        # the three input vectors (roll/pitch torque, yaw torque, collective), their zeros set once, and the outputs
+        self._io, self._out = np.zeros((3, 4)), np.empty((3, 4))
 
     def mix(self, thrust: float, torque: np.ndarray) -> np.ndarray:
         """Per-rotor thrusts (4,), N, within [0, max_thrust].
@@ -162,10 +198,13 @@ class Mixer:
         Yaw torque is shed first, then collective thrust is shifted so that
         the roll/pitch differential fits; only then are rotors clipped.
         """
-        f_rp = self.inverse @ np.array([0.0, torque[0], torque[1], 0.0])
-        f_yaw = self.inverse @ np.array([0.0, 0.0, 0.0, torque[2]])
-        f_t = self.inverse @ np.array([thrust, 0.0, 0.0, 0.0])
-        base = f_t + f_rp
+        inv, io = self.inverse, self._io
+        io[0, 1], io[0, 2], io[1, 3], io[2, 0] = torque[0], torque[1], torque[2], thrust
+        # the same three matrix-vector products as before (numpy's matmul), then Python floats
+        f_rp = np.matmul(inv, io[0], out=self._out[0]).tolist()
+        f_yaw = np.matmul(inv, io[1], out=self._out[1]).tolist()
+        f_t = np.matmul(inv, io[2], out=self._out[2]).tolist()
+        base = [t + r for t, r in zip(f_t, f_rp)]
         lo, hi = 0.0, self.max_thrust
         # largest yaw share that keeps every rotor in range
         scale = 1.0
@@ -174,11 +213,37 @@ class Mixer:
                 scale = min(scale, max((hi - b) / y, 0.0))
             elif y < 0 and b + y < lo:
                 scale = min(scale, max((lo - b) / y, 0.0))
-        f = base + scale * f_yaw
-        spread = f.max() - f.min()
-        if spread <= hi - lo:
-            if f.max() > hi:
-                f -= f.max() - hi
-            if f.min() < lo:
-                f += lo - f.min()
-        return np.clip(f, lo, hi)
+        f = [b + scale * y for b, y in zip(base, f_yaw)]
+        if max(f) - min(f) <= hi - lo:
+            if max(f) > hi:
+                d = max(f) - hi
+                f = [x - d for x in f]
+            if min(f) < lo:
+                d = lo - min(f)
+                f = [x + d for x in f]
+        # np.clip(f, lo, hi) with scalar bounds: NaN passes, -0.0 stays -0.0
+        return np.array([lo if x < lo else hi if x > hi else x for x in f])
+
+
+def _floats(v) -> list[float]:
+    """A small vector's elements as Python floats (exact)."""
+    return v.tolist() if isinstance(v, np.ndarray) else [float(x) for x in v]
+
+
+def _clip(x: float, lo: float, hi: float) -> float:
+    """np.clip of one float between non-zero bounds (NaN passes)."""
+    return lo if x < lo else hi if x > hi else x
+
+
+def _cross(ax: float, ay: float, az: float, bx: float, by: float, bz: float) -> tuple[float, float, float]:
+    """a x b in np.cross's operations and order (each component one product minus another)."""
+    return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+
+
+def _norm3(x: float, y: float, z: float) -> float:
+    """np.linalg.norm of (x, y, z): the square root of numpy's dot of the vector with itself (the same BLAS call)."""
+    v = np.array((x, y, z))
+    return math.sqrt(v.dot(v))
+
+
+_hypot = np.hypot  # libm's hypot, as before (math.hypot may differ in the last bit)

@@ -8,6 +8,8 @@ from typing import Literal
 
 import numpy as np
 
+from .small_vectors import norm
+
 
 def ground_intersection(cam_pos: np.ndarray, ray_world: np.ndarray, plane_z: float) -> np.ndarray | None:
     """Where a ray meets the horizontal plane z = ``plane_z`` (None if it points up or is parallel)."""
@@ -149,8 +151,9 @@ def behind_direction(p: ChaseParams, target_vel: np.ndarray, vehicle_rel: np.nda
     speed = float(math.hypot(target_vel[0], target_vel[1]))
     if p.mode == "standoff" and speed > p.min_speed_for_heading_mps:
         return -np.asarray(target_vel[:2], float) / speed
-    n = float(np.linalg.norm(vehicle_rel[:2]))
-    return np.asarray(vehicle_rel[:2], float) / n if n > 1e-6 else np.array([-1.0, 0.0])
+    rel = np.asarray(vehicle_rel[:2], float)
+    n = norm(rel)
+    return rel / n if n > 1e-6 else np.array([-1.0, 0.0])
 
 
 def ideal_position(p: ChaseParams, target_pos: np.ndarray, direction: np.ndarray, t: float) -> np.ndarray:
@@ -204,7 +207,7 @@ class ChaseController:
                 # turn the standoff direction smoothly so target turns do not whip the vehicle around
                 blend = min(1.0, p.heading_blend_per_s * dt)
                 b = (1 - blend) * self._behind + blend * want
-                self._behind = b / max(float(np.linalg.norm(b)), 1e-9)
+                self._behind = b / max(norm(b), 1e-9)
             direction = self._behind
             vel = np.asarray(target_vel, float).copy()
         pos = ideal_position(p, target_pos, direction, t)

@@ -24,6 +24,7 @@ from .chase import ChaseController, ChaseParams, ConstantVelocityKF
 from .gimbal import GimbalController, GimbalGains
 from .measurement_judge import EstimatorParams, Measurement, MeasurementJudge, unit_confidence
 from .safety import Airspace, SafetyEnvelope, SafetyParams
+from .small_vectors import norm
 from .target_prior import TargetPrior
 from .track_loss import LossParams, TrackEvent, TrackLossPolicy
 from .vehicle import AttitudeController, Mixer, PositionController, VehicleGains
@@ -158,6 +159,7 @@ class FlightStack:
         self.platform = platform
         self.confidence_is_evidence = bool(confidence_is_evidence)
         self.target = params.prior.of(target_kind)
+        self._centre_offset = np.array([0.0, 0.0, self.target.centre_height_m])  # target origin to visual centre, m
         self.position_ctrl = PositionController(platform.mass_kg, params.vehicle,
                                                 max_thrust_n=4 * platform.max_rotor_thrust_n)
         self.attitude_ctrl = AttitudeController(platform.inertia_kgm2, params.vehicle)
@@ -264,7 +266,10 @@ class FlightStack:
 
     def telemetry(self, t: float) -> Telemetry:
         """The stack's state at time ``t`` (estimate extrapolated to ``t``)."""
-        est, vel = self.estimate_at(t)
+        return self._telemetry(*self.estimate_at(t))
+
+    def _telemetry(self, est: np.ndarray, vel: np.ndarray) -> Telemetry:
+        """The telemetry with the target estimate and velocity (3,) at its instant, arrays it may keep."""
         return Telemetry(mode=self.mode, lost=self.policy.lost, target_est=est, target_vel_est=vel,
                          setpoint_pos=self._sp_pos.copy(), setpoint_vel=self._sp_vel.copy(),
                          gimbal_errors=np.asarray(self.gimbal.last_errors, float), gimbal_rates=self._gimbal_rates.copy(),
@@ -277,10 +282,11 @@ class FlightStack:
         if self._hold is None:
             self._hold = state.position.copy()
             self._hold_yaw = _yaw_of(state.rotation)
+        est = None
         if self.mode == "chase":
-            est, vel = self.estimate_at(state.t)
+            est, vel = self.estimate_at(state.t)  # fresh arrays, nothing below keeps or changes them: telemetry's
             # the estimate is the target's visual centre; the chase geometry is relative to its origin
-            origin = est - np.array([0.0, 0.0, self.target.centre_height_m])
+            origin = est - self._centre_offset
             sp = self.chase.update(origin, vel, state.position, state.t, dt)
             pos_sp, vel_ff, yaw_sp = sp.position, sp.velocity, sp.yaw
             self.gimbal.set_target_ray(_unit(est - state.cam_pos))
@@ -303,7 +309,8 @@ class FlightStack:
         motors = self.mixer.mix(thrust, torque)
         rates = np.array(self.gimbal.update(state.cam_rot, state.gimbal, state.body_rates, dt))
         self._sp_pos, self._sp_vel, self._sp_yaw, self._gimbal_rates = pos_sp, vel_ff, yaw_sp, rates
-        return Command(motor_thrusts=motors, gimbal_rates=rates, telemetry=self.telemetry(state.t))
+        telemetry = self.telemetry(state.t) if est is None else self._telemetry(est, vel)
+        return Command(motor_thrusts=motors, gimbal_rates=rates, telemetry=telemetry)
 
 
 def _yaw_of(rot: np.ndarray) -> float:
@@ -311,5 +318,5 @@ def _yaw_of(rot: np.ndarray) -> float:
 
 
 def _unit(v: np.ndarray) -> np.ndarray:
-    n = float(np.linalg.norm(v))
+    n = norm(v)
     return v / n if n > 1e-9 else np.array([1.0, 0.0, 0.0])

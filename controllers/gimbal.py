@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .pid import PID, PIDGains
+from .small_vectors import norm
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -28,7 +29,7 @@ def pixel_to_ray(u: float, v: float, fx: float, fy: float, cx: float, cy: float)
     (u, v) are continuous pixel coordinates (0 at the left/top edge).
     """
     d = np.array([(u - cx) / fx, -(v - cy) / fy, -1.0])
-    return d / np.linalg.norm(d)
+    return d / norm(d)
 
 
 def ray_angle_errors(ray_cam: np.ndarray) -> tuple[float, float]:

@@ -30,6 +30,7 @@ import numpy as np
 from .chase import ConstantVelocityKF, ground_intersection, range_from_size
 from .gimbal import pixel_to_ray
 from .safety import SafetyEnvelope
+from .small_vectors import norm
 from .target_prior import TargetClass
 from .track_loss import LossParams
 
@@ -100,11 +101,6 @@ class Judgement:
 
     verdict: str
     new_candidate: bool = False
-
-
-def _norm(v: np.ndarray) -> float:
-    """np.linalg.norm of a vector (its own sqrt of numpy's dot), without its argument handling."""
-    return math.sqrt(v.dot(v))
 
 
 def unit_confidence(value: float) -> float:
@@ -182,7 +178,7 @@ class MeasurementJudge:
             position = ground_intersection(m.cam_pos, ray, tc.centre_height_m)
             if position is None:
                 return None, math.nan, "implausible: ray above the horizon"
-        rng = float(np.linalg.norm(position - m.cam_pos))
+        rng = norm(position - m.cam_pos)
         lp = self.loss
         if rng > lp.max_range_m:
             return None, math.nan, "implausible: too far"
@@ -234,7 +230,7 @@ class MeasurementJudge:
         """The box's largest side at the range of ``position``, m (NaN for airborne targets, ranged by size)."""
         if self.target.airborne:
             return math.nan
-        return float(max(m.box[2], m.box[3]) * np.linalg.norm(position - m.cam_pos) / self.platform.fx)
+        return float(max(m.box[2], m.box[3]) * norm(position - m.cam_pos) / self.platform.fx)
 
     def _remember_extent(self, m: Measurement, position: np.ndarray) -> None:
         extent = self._extent_of(m, position)
@@ -287,7 +283,7 @@ class MeasurementJudge:
         while hist and frame_time - hist[0][0] > lp.accel_window_s:
             hist.popleft()
         v = self.kf.x[3:6]
-        v_speed = _norm(v)
+        v_speed = norm(v)
         quarter = 0.25 * lp.accel_window_s
         limits, max_accel = self.target.velocity_change_limits, self.target.max_accel_mps2
         for t_ref, v_ref, sigma_ref, speed in hist:  # every span from a quarter of the window up to the window
@@ -301,21 +297,21 @@ class MeasurementJudge:
             if physical and speed > sigma_ref:
                 dv = v - v_ref
                 along = float(dv @ v_ref) / speed
-                physical = abs(along) <= along_max + tol and _norm(dv - along * v_ref / speed) <= across_max + tol
+                physical = abs(along) <= along_max + tol and norm(dv - along * v_ref / speed) <= across_max + tol
             elif physical:
-                physical = _norm(v - v_ref) <= along_max + tol
+                physical = norm(v - v_ref) <= along_max + tol
             if not physical:
                 self.kf.x, self.kf.P = x, P
                 return "implausible: acceleration"
         v_now = self.kf.x[3:6].copy()
-        hist.append((frame_time, v_now, math.sqrt(float(np.trace(self.kf.P[3:6, 3:6])) / 3), _norm(v_now)))
+        hist.append((frame_time, v_now, math.sqrt(float(np.trace(self.kf.P[3:6, 3:6])) / 3), norm(v_now)))
         return "ok"
 
     def _fuse(self, kf: ConstantVelocityKF, position: np.ndarray, std: float) -> None:
         kf.update(position, std)
         # the estimate stays on the town's ground and within what the target can do
         kf.x[0:3] = self.envelope.clamp_target(kf.x[0:3])
-        speed = float(np.linalg.norm(kf.x[3:6]))
+        speed = norm(kf.x[3:6])
         if speed > self.target.max_speed_mps:
             kf.x[3:6] *= self.target.max_speed_mps / speed
 
@@ -354,7 +350,7 @@ class MeasurementJudge:
             cand.reset()
             return Judgement("weak")
         reach = lp.recover_gate_m + self.target.max_speed_mps * max(m.frame_time - anchor_t, 0.0)
-        if np.linalg.norm((position - anchor_pos)[:2]) > reach:
+        if norm((position - anchor_pos)[:2]) > reach:
             cand.reset()
             return Judgement("gate")
         extent = self._extent_of(m, position)

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .path_floor import PathFloor
+from .small_vectors import floats, hypot
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -77,6 +78,7 @@ class SafetyEnvelope:
         self.fence = np.array([b[0] + m, b[1] - m, b[2] + m, b[3] - m])
         tm = params.target_margin_m
         self.target_box = np.array([b[0] + tm, b[1] - tm, b[2] + tm, b[3] - tm])
+        self._fence, self._target_box = self.fence.tolist(), self.target_box.tolist()  # the same, as Python floats
         self._samples = np.linspace(0.0, 1.0, 9)
         self._path_floor = PathFloor(airspace.footprints, airspace.roofs, params.building_margin_m, self._samples)
         self.reset()
@@ -87,12 +89,10 @@ class SafetyEnvelope:
 
     def clamp_target(self, position: np.ndarray) -> np.ndarray:
         """A target position (3,) clamped onto the town's ground, m."""
-        tb = self.target_box
-        out = np.asarray(position, float).copy()
-        out[0] = min(max(out[0], tb[0]), tb[1])
-        out[1] = min(max(out[1], tb[2]), tb[3])
-        out[2] = min(max(out[2], 0.0), self.params.max_height_m)
-        return out
+        tb = self._target_box
+        x, y, z = floats(position)
+        return np.array([min(max(x, tb[0]), tb[1]), min(max(y, tb[2]), tb[3]),
+                         min(max(z, 0.0), self.params.max_height_m)])
 
     def inside_world(self, position: np.ndarray) -> bool:
         """Whether a target position (3,) lies over the town's ground."""
@@ -107,37 +107,44 @@ class SafetyEnvelope:
     def apply(self, pos_sp: np.ndarray, vel_ff: np.ndarray, vehicle_pos: np.ndarray, vehicle_vel: np.ndarray,
               dt: float) -> tuple[np.ndarray, np.ndarray]:
         """The safe (position (3,), velocity feed-forward (3,)) set-point for this control step (``dt`` s)."""
+        # on Python floats: the same operations as the array formulas, bit for bit (controllers.small_vectors)
         p = self.params
-        pos = np.asarray(pos_sp, float).copy()
-        vel = np.asarray(vel_ff, float).copy()
+        px, py, pz = floats(pos_sp)
+        vx, vy, vz = floats(vel_ff)
         # horizontal feed-forward: speed and acceleration limits
-        speed = math.hypot(vel[0], vel[1])
+        speed = math.hypot(vx, vy)
         if speed > p.max_speed_mps:
-            vel[:2] *= p.max_speed_mps / speed
-        dv = vel[:2] - self._last_vel[:2]
+            s = p.max_speed_mps / speed
+            vx, vy = vx * s, vy * s
+        lx, ly, _ = self._last_vel.tolist()
+        dvx, dvy = vx - lx, vy - ly
         step = p.max_accel_mps2 * dt
-        n = float(np.hypot(dv[0], dv[1]))
+        n = float(hypot(dvx, dvy))
         if n > step:
-            vel[:2] = self._last_vel[:2] + dv * (step / n)
-        f = self.fence
-        pos[0] = min(max(pos[0], f[0]), f[1])
-        pos[1] = min(max(pos[1], f[2]), f[3])
+            s = step / n
+            vx, vy = lx + dvx * s, ly + dvy * s
+        f = self._fence
+        px = min(max(px, f[0]), f[1])
+        py = min(max(py, f[2]), f[3])
         # clearance along where the vehicle is going: to the wanted set-point, and its own motion ahead
-        here = np.asarray(vehicle_pos[:2], float)
-        ahead = here + p.lookahead_s * np.asarray(vehicle_vel[:2], float)
-        floor = max(self.min_altitude(here, pos[:2]), self.min_altitude(here, ahead))
+        hx, hy = float(vehicle_pos[0]), float(vehicle_pos[1])
+        ahead = (hx + p.lookahead_s * float(vehicle_vel[0]), hy + p.lookahead_s * float(vehicle_vel[1]))
+        floor = max(self.min_altitude((hx, hy), (px, py)), self.min_altitude((hx, hy), ahead))
         if vehicle_pos[2] < floor - p.climb_first_tolerance_m:
             # altitude first: climb where it is before moving on over higher ground
-            pos[:2] = here
-            vel[:2] = 0.0
-            vel[2] = max(vel[2], 0.0)
+            px, py = hx, hy
+            vx = vy = 0.0
+            vz = max(vz, 0.0)
         elif self._last_pos is not None:
             # the set-point itself may not jump: it moves at most at the speed limit
-            d = pos[:2] - self._last_pos[:2]
-            n = float(np.hypot(d[0], d[1]))
+            qx, qy, _ = self._last_pos.tolist()
+            dx, dy = px - qx, py - qy
+            n = float(hypot(dx, dy))
             reach = p.max_speed_mps * dt
             if n > reach:
-                pos[:2] = self._last_pos[:2] + d * (reach / n)
-        pos[2] = min(max(pos[2], floor), p.max_height_m)
+                s = reach / n
+                px, py = qx + dx * s, qy + dy * s
+        pz = min(max(pz, floor), p.max_height_m)
+        pos, vel = np.array([px, py, pz]), np.array([vx, vy, vz])
         self._last_pos, self._last_vel = pos.copy(), vel.copy()
         return pos, vel

@@ -58,8 +58,14 @@ class TargetClass:
         corner, a crawling one may not.
         """
         s0 = max(speed_mps, 0.0)
-        dv = self.max_accel_mps2 * span_s
-        psi = self.max_heading_change(s0, span_s)
+        a = self.max_accel_mps2
+        dv = a * span_s
+        # max_heading_change(s0, span_s) and max_turn_rate written out (the same operations; this runs some twenty
+        # times per tracker measurement)
+        lo = max(s0 - a * span_s, 0.0)
+        knee = math.sqrt(self.max_lateral_accel_mps2 * self.min_turn_radius_m)
+        v = max(min(max(knee, lo), s0), 1e-6)
+        psi = min(min(v / self.min_turn_radius_m, self.max_lateral_accel_mps2 / v) * span_s, math.pi)
         s_lo, s_hi = max(s0 - dv, 0.0), max(min(s0 + dv, self.max_speed_mps), s0)
         # ahead: speeding up straight on; behind: braking while turning (turning back past 90 deg, at full speed)
         behind = s0 - (s_lo if psi <= math.pi / 2 else s_hi) * math.cos(psi)

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .pid import PID, PIDGains
+from .small_vectors import clip, cross3, floats, hypot, norm3
 
 GRAVITY = 9.81
 
@@ -71,18 +72,15 @@ class PositionController:
                dt: float) -> AttitudeTarget:
         """Compute thrust and attitude set-points (world frame, SI).
 
-        Written on Python floats (a control step's 3-vectors are too small for
-        numpy's per-call overhead): the same floating-point operations in the
-        same order as the array formulas, so the results are bit-identical;
-        the norms stay numpy's ``dot`` (``np.linalg.norm``'s own) and the
-        hypotenuses ``np.hypot``.
+        On Python floats, bit-identical to the array formulas
+        (:mod:`controllers.small_vectors`).
         """
         g = self.gains
         kp = g.pos_kp
-        (sx, sy, sz), (fx, fy, fz), (px, py, pz), (vx, vy, vz) = (_floats(pos_sp), _floats(vel_ff), _floats(pos),
-                                                                  _floats(vel))
+        (sx, sy, sz), (fx, fy, fz), (px, py, pz), (vx, vy, vz) = (floats(pos_sp), floats(vel_ff), floats(pos),
+                                                                  floats(vel))
         wx, wy, wz = kp[0] * (sx - px) + fx, kp[1] * (sy - py) + fy, kp[2] * (sz - pz) + fz  # velocity set-point
-        speed = float(_hypot(wx, wy))
+        speed = float(hypot(wx, wy))
         if speed > g.max_speed_mps:
             s = g.max_speed_mps / speed
             wx, wy = wx * s, wy * s
@@ -91,7 +89,7 @@ class PositionController:
         ax = pid[0].update(wx - vx, dt, measurement=vx)
         ay = pid[1].update(wy - vy, dt, measurement=vy)
         az = pid[2].update(wz - vz, dt, measurement=vz)
-        horiz = float(_hypot(ax, ay))
+        horiz = float(hypot(ax, ay))
         if horiz > g.max_accel_mps2:
             s = g.max_accel_mps2 / horiz
             ax, ay = ax * s, ay * s
@@ -100,7 +98,7 @@ class PositionController:
         fz = max(fz, 0.2 * m * GRAVITY)
         # tilt limit: keep the vertical component, shrink the horizontal one
         max_h = fz * math.tan(math.radians(g.max_tilt_deg))
-        fh = float(_hypot(fx, fy))
+        fh = float(hypot(fx, fy))
         if fh > max_h:
             s = max_h / fh
             fx, fy = fx * s, fy * s
@@ -112,13 +110,13 @@ class PositionController:
             if fh > room:
                 s = room / fh
                 fx, fy = fx * s, fy * s
-        thrust = _norm3(fx, fy, fz)
+        thrust = norm3(fx, fy, fz)
         zx, zy, zz = fx / thrust, fy / thrust, fz / thrust
         cx, cy = math.cos(yaw_sp), math.sin(yaw_sp)  # x_c = (cx, cy, 0)
-        yx, yy, yz = _cross(zx, zy, zz, cx, cy, 0.0)
-        n = _norm3(yx, yy, yz)
+        yx, yy, yz = cross3(zx, zy, zz, cx, cy, 0.0)
+        n = norm3(yx, yy, yz)
         yx, yy, yz = yx / n, yy / n, yz / n
-        xx, xy, xz = _cross(yx, yy, yz, zx, zy, zz)
+        xx, xy, xz = cross3(yx, yy, yz, zx, zy, zz)
         rotation = np.array([[xx, yx, zx], [xy, yy, zy], [xz, yz, zz]])
         return AttitudeTarget(thrust=thrust, rotation=rotation, accel=np.array([ax, ay, az]))
 
@@ -154,20 +152,20 @@ class AttitudeController:
         # e = 0.5 (R_sp^T R - R^T R_sp), its vee (e21, e02, e10); the products stay numpy's matmul
         a, b = (rot_sp.T @ rot).tolist(), (rot.T @ rot_sp).tolist()
         kp, hi = self.gains.att_kp, self._max_rate_list
-        return (_clip(-kp[0] * (0.5 * (a[2][1] - b[2][1])), -hi[0], hi[0]),
-                _clip(-kp[1] * (0.5 * (a[0][2] - b[0][2])), -hi[1], hi[1]),
-                _clip(-kp[2] * (0.5 * (a[1][0] - b[1][0])), -hi[2], hi[2]))
+        return (clip(-kp[0] * (0.5 * (a[2][1] - b[2][1])), -hi[0], hi[0]),
+                clip(-kp[1] * (0.5 * (a[0][2] - b[0][2])), -hi[1], hi[1]),
+                clip(-kp[2] * (0.5 * (a[1][0] - b[1][0])), -hi[2], hi[2]))
 
     def update(self, rot_sp: np.ndarray, rot: np.ndarray, rates: np.ndarray, dt: float) -> np.ndarray:
         """Body torque (3,), N m: inertia times the rate PIDs' acceleration, plus the gyroscopic w x (I w)."""
         sx, sy, sz = self._rate_setpoint(rot_sp, rot)
-        wx, wy, wz = _floats(rates)
+        wx, wy, wz = floats(rates)
         pid = self._rate
         ax = pid[0].update(sx - wx, dt, measurement=wx)
         ay = pid[1].update(sy - wy, dt, measurement=wy)
         az = pid[2].update(sz - wz, dt, measurement=wz)
         ix, iy, iz = self._inertia_list
-        cx, cy, cz = _cross(wx, wy, wz, ix * wx, iy * wy, iz * wz)
+        cx, cy, cz = cross3(wx, wy, wz, ix * wx, iy * wy, iz * wz)
         return np.array([ix * ax + cx, iy * ay + cy, iz * az + cz])
 
 
@@ -221,29 +219,5 @@ class Mixer:
             if min(f) < lo:
                 d = lo - min(f)
                 f = [x + d for x in f]
-        # np.clip(f, lo, hi) with scalar bounds: NaN passes, -0.0 stays -0.0
-        return np.array([lo if x < lo else hi if x > hi else x for x in f])
+        return np.array([clip(x, lo, hi) for x in f])
 
-
-def _floats(v) -> list[float]:
-    """A small vector's elements as Python floats (exact)."""
-    return v.tolist() if isinstance(v, np.ndarray) else [float(x) for x in v]
-
-
-def _clip(x: float, lo: float, hi: float) -> float:
-    """np.clip of one float between non-zero bounds (NaN passes)."""
-    return lo if x < lo else hi if x > hi else x
-
-
-def _cross(ax: float, ay: float, az: float, bx: float, by: float, bz: float) -> tuple[float, float, float]:
-    """a x b in np.cross's operations and order (each component one product minus another)."""
-    return ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
-
-
-def _norm3(x: float, y: float, z: float) -> float:
-    """np.linalg.norm of (x, y, z): the square root of numpy's dot of the vector with itself (the same BLAS call)."""
-    v = np.array((x, y, z))
-    return math.sqrt(v.dot(v))
-
-
-_hypot = np.hypot  # libm's hypot, as before (math.hypot may differ in the last bit)

@@ -25,6 +25,9 @@ def range_from_size(box_w_px: float, box_h_px: float, focal_px: float, target_si
     return focal_px * target_size_m / max(size_px, 1e-6)
 
 
+_EYE3 = np.eye(3)  # read only
+
+
 class ConstantVelocityKF:
     """Kalman filter on [x, y, z, vx, vy, vz] with white-acceleration process noise.
 
@@ -55,13 +58,14 @@ class ConstantVelocityKF:
 
     def transition(self, dt: float, accel_noise: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """State transition F (6, 6) and process noise Q (6, 6) over ``dt`` s (``accel_noise`` overrides the filter's)."""
+        eye3 = _EYE3
         F = np.eye(6)
-        F[0:3, 3:6] = dt * np.eye(3)
+        F[0:3, 3:6] = dt * eye3
         q = self.q if accel_noise is None else accel_noise
         Q = np.zeros((6, 6))
-        Q[0:3, 0:3] = q * dt**3 / 3 * np.eye(3)
-        Q[0:3, 3:6] = Q[3:6, 0:3] = q * dt**2 / 2 * np.eye(3)
-        Q[3:6, 3:6] = q * dt * np.eye(3)
+        Q[0:3, 0:3] = q * dt**3 / 3 * eye3
+        Q[0:3, 3:6] = Q[3:6, 0:3] = q * dt**2 / 2 * eye3
+        Q[3:6, 3:6] = q * dt * eye3
         return F, Q
 
     def predict(self, dt: float) -> None:
@@ -82,7 +86,7 @@ class ConstantVelocityKF:
     def innovation(self, z: np.ndarray, meas_std_m: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Innovation y (3,) and its covariance S (3, 3) of a position measurement at the filter's time."""
         r = self.r if meas_std_m is None else meas_std_m**2
-        return z - self.x[0:3], self.P[0:3, 0:3] + r * np.eye(3)
+        return z - self.x[0:3], self.P[0:3, 0:3] + r * _EYE3
 
     def mahalanobis2(self, z: np.ndarray, meas_std_m: float | None = None) -> float:
         """Squared Mahalanobis distance of ``z`` from the prediction (chi-square, 3 dof)."""
@@ -97,7 +101,7 @@ class ConstantVelocityKF:
             self.P = np.diag([r] * 3 + [self.init_vel_var] * 3)
             return
         H = self._H
-        S = self.P[0:3, 0:3] + r * np.eye(3)
+        S = self.P[0:3, 0:3] + r * _EYE3
         K = self.P @ H.T @ np.linalg.inv(S)
         self.x = self.x + K @ (z - self.x[0:3])
         self.P = (np.eye(6) - K @ H) @ self.P

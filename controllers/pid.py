@@ -63,9 +63,13 @@ class PID:
             self._integral += error * dt
             if math.isfinite(g.integral_limit):
                 lim = g.integral_limit / abs(g.ki)
-                self._integral = min(max(self._integral, -lim), lim)
+                i = self._integral
+                i = -lim if -lim > i else i  # max(i, -lim), the builtin's choice; it runs 8 times a control step
+                self._integral = lim if lim < i else i  # min(i, lim)
         out = g.kp * error + g.ki * self._integral + g.kd * self._deriv
-        return min(max(out, -g.output_limit), g.output_limit)
+        lim = g.output_limit
+        out = -lim if -lim > out else out  # max(out, -lim)
+        return lim if lim < out else out  # min(out, lim)
 
     @property
     def integral(self) -> float:

@@ -57,19 +57,30 @@ class TargetClass:
         the turn the speed allows: a car at speed may pull v^2/r through a
         corner, a crawling one may not.
         """
-        s0 = max(speed_mps, 0.0)
-        a = self.max_accel_mps2
+        # max_heading_change and max_turn_rate written out, and max(a, b) as "b if b > a else a" (the builtin's
+        # own choice, NaN and signed zeros included): this runs some twenty times per tracker measurement
+        s0 = 0.0 if 0.0 > speed_mps else speed_mps
+        a, r_min, a_lat = self.max_accel_mps2, self.min_turn_radius_m, self.max_lateral_accel_mps2
         dv = a * span_s
-        # max_heading_change(s0, span_s) and max_turn_rate written out (the same operations; this runs some twenty
-        # times per tracker measurement)
-        lo = max(s0 - a * span_s, 0.0)
-        knee = math.sqrt(self.max_lateral_accel_mps2 * self.min_turn_radius_m)
-        v = max(min(max(knee, lo), s0), 1e-6)
-        psi = min(min(v / self.min_turn_radius_m, self.max_lateral_accel_mps2 / v) * span_s, math.pi)
-        s_lo, s_hi = max(s0 - dv, 0.0), max(min(s0 + dv, self.max_speed_mps), s0)
+        lo = s0 - a * span_s
+        lo = 0.0 if 0.0 > lo else lo
+        knee = math.sqrt(a_lat * r_min)
+        v = lo if lo > knee else knee
+        v = s0 if s0 < v else v
+        v = 1e-6 if 1e-6 > v else v
+        rate, rate_lat = v / r_min, a_lat / v
+        rate = rate_lat if rate_lat < rate else rate
+        psi = rate * span_s
+        psi = math.pi if math.pi < psi else psi
+        s_lo = s0 - dv
+        s_lo = 0.0 if 0.0 > s_lo else s_lo
+        s_hi = s0 + dv
+        s_hi = self.max_speed_mps if self.max_speed_mps < s_hi else s_hi
+        s_hi = s0 if s0 > s_hi else s_hi
         # ahead: speeding up straight on; behind: braking while turning (turning back past 90 deg, at full speed)
         behind = s0 - (s_lo if psi <= math.pi / 2 else s_hi) * math.cos(psi)
-        return max(s_hi - s0, behind), s_hi * math.sin(min(psi, math.pi / 2))
+        ahead = s_hi - s0
+        return (behind if behind > ahead else ahead), s_hi * math.sin(math.pi / 2 if math.pi / 2 < psi else psi)
 
     def turn_velocity_change(self, speed_mps: float, span_s: float) -> float:
         """Largest change of the velocity vector from turning alone over ``span_s`` s at ``speed_mps``, m/s."""

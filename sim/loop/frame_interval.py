@@ -33,10 +33,9 @@ def vehicle_state(world: World, t: float) -> VehicleState:
     The flight stack flies on it as its navigation solution: no estimator
     error is modelled.
     """
-    cam_pos, cam_rot = world.camera_pose()
-    return VehicleState(t=t, position=world.uav_position(), velocity=world.uav_velocity(),
-                        rotation=world.uav_rotation(), body_rates=world.uav_body_rates(), gimbal=world.gimbal_angles(),
-                        cam_pos=cam_pos, cam_rot=cam_rot)
+    position, velocity, rotation, body_rates, gimbal, cam_pos, cam_rot = world.vehicle_readout()
+    return VehicleState(t=t, position=position, velocity=velocity, rotation=rotation, body_rates=body_rates,
+                        gimbal=gimbal, cam_pos=cam_pos, cam_rot=cam_rot)
 
 
 @dataclass

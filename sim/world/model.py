@@ -92,6 +92,7 @@ class _StepBuffers:
         self.xfrc = d.xfrc_applied[b]  # (6,) world force N, torque N m
         self.act = d.act  # rotor thrusts at motor_act, N
         self.cam_xmat = d.cam_xmat[world.camera_id].reshape(3, 3)
+        self.cam_xpos = d.cam_xpos[world.camera_id]  # (3,) m
         self.neg_drag = -np.asarray(world.cfg.vehicle.drag_ns_per_m, float)  # (3,) N s/m
         self.no_force = np.zeros(3)
         self.air = np.empty((max_steps, 3))  # wind per step, m/s
@@ -471,6 +472,21 @@ class World:
     def camera_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """Camera position (3,) and rotation (3, 3) whose columns are its x (right), y (up), z (backward) axes."""
         return self.data.cam_xpos[self.camera_id].copy(), self.data.cam_xmat[self.camera_id].reshape(3, 3).copy()
+
+    def vehicle_readout(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, tuple[float, float], np.ndarray,
+                                       np.ndarray]:
+        """The read-outs a control step's vehicle state takes, at once, from views of ``MjData`` kept from the start.
+
+        Returns
+        -------
+        position, velocity, rotation, body_rates, gimbal_angles, camera position, camera rotation
+            Copies, as :meth:`uav_position`, :meth:`uav_velocity`, :meth:`uav_rotation`,
+            :meth:`uav_body_rates`, :meth:`gimbal_angles` and :meth:`camera_pose` give them.
+        """
+        io = self._io
+        q, v = io.qpos, io.qvel
+        gimbal = float(q[self._pan_q]), float(q[self._tilt_q])
+        return q[0:3].copy(), v[0:3].copy(), io.xmat.copy(), v[3:6].copy(), gimbal, io.cam_xpos.copy(), io.cam_xmat.copy()
 
     def target_state(self, t: float | None = None) -> TargetState:
         """Target kinematics at ``t`` (default: now)."""

@@ -103,6 +103,11 @@ class Judgement:
     new_candidate: bool = False
 
 
+def _row_dots(a: np.ndarray, b: np.ndarray) -> list[float]:
+    """Each row of ``a`` (n, 3) dotted with the same row of ``b``: ``a[i] @ b[i]``, bit for bit (numpy's dot)."""
+    return np.matmul(a[:, None, :], b[:, :, None])[:, 0, 0].tolist()
+
+
 def unit_confidence(value: float) -> float:
     """A confidence clipped to [0, 1], NaN as 0."""
     v = float(value)
@@ -285,26 +290,45 @@ class MeasurementJudge:
         v = self.kf.x[3:6]
         v_speed = norm(v)
         quarter = 0.25 * lp.accel_window_s
-        limits, max_accel = self.target.velocity_change_limits, self.target.max_accel_mps2
-        for t_ref, v_ref, sigma_ref, speed in hist:  # every span from a quarter of the window up to the window
-            age = frame_time - t_ref
-            if age < quarter:
+        spans = []  # every span from a quarter of the window up to the window (the history is in time order)
+        for entry in hist:
+            if frame_time - entry[0] < quarter:
                 break
+            spans.append(entry)
+        if not spans:
+            return self._remember_velocity(frame_time)
+        # the vector work of all spans at once: the same elementwise operations as per span, and numpy's dot for
+        # each row (a stacked 1x3 by 3x1 matmul is numpy's dot), so the same bits
+        v_refs = np.array([entry[1] for entry in spans])  # (n, 3)
+        dvs = v - v_refs
+        dots = _row_dots(dvs, v_refs)
+        # along = (dv . v_ref) / speed where the earlier velocity has a direction (speed > its sigma)
+        divisors = [entry[3] if entry[3] > entry[2] else 1.0 for entry in spans]
+        alongs = [d / s for d, s in zip(dots, divisors)]
+        across = dvs - np.array(alongs)[:, None] * v_refs / np.array(divisors)[:, None]  # dv - along v_ref / speed
+        across_sq = _row_dots(across, across)
+        dv_sq = _row_dots(dvs, dvs)
+        limits, max_accel = self.target.velocity_change_limits, self.target.max_accel_mps2
+        for (t_ref, _, sigma_ref, speed), along, across2, dv2 in zip(spans, alongs, across_sq, dv_sq):
+            age = frame_time - t_ref
             along_max, across_max = limits(speed, age)
             tol = lp.accel_slack_mps + sigma_ref
             # the speed itself changes by at most the along-path limit, whatever the turn
             physical = abs(v_speed - speed) <= max_accel * age + tol
             if physical and speed > sigma_ref:
-                dv = v - v_ref
-                along = float(dv @ v_ref) / speed
-                physical = abs(along) <= along_max + tol and norm(dv - along * v_ref / speed) <= across_max + tol
+                physical = abs(along) <= along_max + tol and math.sqrt(across2) <= across_max + tol
             elif physical:
-                physical = norm(v - v_ref) <= along_max + tol
+                physical = math.sqrt(dv2) <= along_max + tol
             if not physical:
                 self.kf.x, self.kf.P = x, P
                 return "implausible: acceleration"
+        return self._remember_velocity(frame_time)
+
+    def _remember_velocity(self, frame_time: float) -> str:
+        """Keep the target filter's velocity, its standard deviation and its speed at an accepted measurement."""
         v_now = self.kf.x[3:6].copy()
-        hist.append((frame_time, v_now, math.sqrt(float(np.trace(self.kf.P[3:6, 3:6])) / 3), norm(v_now)))
+        sigma = math.sqrt(float(np.trace(self.kf.P[3:6, 3:6])) / 3)
+        self._vel_history.append((frame_time, v_now, sigma, norm(v_now)))
         return "ok"
 
     def _fuse(self, kf: ConstantVelocityKF, position: np.ndarray, std: float) -> None:

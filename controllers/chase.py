@@ -8,6 +8,8 @@ from typing import Literal
 
 import numpy as np
 
+from .small_vectors import norm
+
 
 def ground_intersection(cam_pos: np.ndarray, ray_world: np.ndarray, plane_z: float) -> np.ndarray | None:
     """Where a ray meets the horizontal plane z = ``plane_z`` (None if it points up or is parallel)."""
@@ -21,6 +23,9 @@ def range_from_size(box_w_px: float, box_h_px: float, focal_px: float, target_si
     """Distance to a target of known extent from its box size (pinhole), m."""
     size_px = max(box_w_px, box_h_px)
     return focal_px * target_size_m / max(size_px, 1e-6)
+
+
+_EYE3 = np.eye(3)  # read only
 
 
 class ConstantVelocityKF:
@@ -53,13 +58,14 @@ class ConstantVelocityKF:
 
     def transition(self, dt: float, accel_noise: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """State transition F (6, 6) and process noise Q (6, 6) over ``dt`` s (``accel_noise`` overrides the filter's)."""
+        eye3 = _EYE3
         F = np.eye(6)
-        F[0:3, 3:6] = dt * np.eye(3)
+        F[0:3, 3:6] = dt * eye3
         q = self.q if accel_noise is None else accel_noise
         Q = np.zeros((6, 6))
-        Q[0:3, 0:3] = q * dt**3 / 3 * np.eye(3)
-        Q[0:3, 3:6] = Q[3:6, 0:3] = q * dt**2 / 2 * np.eye(3)
-        Q[3:6, 3:6] = q * dt * np.eye(3)
+        Q[0:3, 0:3] = q * dt**3 / 3 * eye3
+        Q[0:3, 3:6] = Q[3:6, 0:3] = q * dt**2 / 2 * eye3
+        Q[3:6, 3:6] = q * dt * eye3
         return F, Q
 
     def predict(self, dt: float) -> None:
@@ -80,7 +86,7 @@ class ConstantVelocityKF:
     def innovation(self, z: np.ndarray, meas_std_m: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Innovation y (3,) and its covariance S (3, 3) of a position measurement at the filter's time."""
         r = self.r if meas_std_m is None else meas_std_m**2
-        return z - self.x[0:3], self.P[0:3, 0:3] + r * np.eye(3)
+        return z - self.x[0:3], self.P[0:3, 0:3] + r * _EYE3
 
     def mahalanobis2(self, z: np.ndarray, meas_std_m: float | None = None) -> float:
         """Squared Mahalanobis distance of ``z`` from the prediction (chi-square, 3 dof)."""
@@ -95,7 +101,7 @@ class ConstantVelocityKF:
             self.P = np.diag([r] * 3 + [self.init_vel_var] * 3)
             return
         H = self._H
-        S = self.P[0:3, 0:3] + r * np.eye(3)
+        S = self.P[0:3, 0:3] + r * _EYE3
         K = self.P @ H.T @ np.linalg.inv(S)
         self.x = self.x + K @ (z - self.x[0:3])
         self.P = (np.eye(6) - K @ H) @ self.P
@@ -149,8 +155,9 @@ def behind_direction(p: ChaseParams, target_vel: np.ndarray, vehicle_rel: np.nda
     speed = float(math.hypot(target_vel[0], target_vel[1]))
     if p.mode == "standoff" and speed > p.min_speed_for_heading_mps:
         return -np.asarray(target_vel[:2], float) / speed
-    n = float(np.linalg.norm(vehicle_rel[:2]))
-    return np.asarray(vehicle_rel[:2], float) / n if n > 1e-6 else np.array([-1.0, 0.0])
+    rel = np.asarray(vehicle_rel[:2], float)
+    n = norm(rel)
+    return rel / n if n > 1e-6 else np.array([-1.0, 0.0])
 
 
 def ideal_position(p: ChaseParams, target_pos: np.ndarray, direction: np.ndarray, t: float) -> np.ndarray:
@@ -204,7 +211,7 @@ class ChaseController:
                 # turn the standoff direction smoothly so target turns do not whip the vehicle around
                 blend = min(1.0, p.heading_blend_per_s * dt)
                 b = (1 - blend) * self._behind + blend * want
-                self._behind = b / max(float(np.linalg.norm(b)), 1e-9)
+                self._behind = b / max(norm(b), 1e-9)
             direction = self._behind
             vel = np.asarray(target_vel, float).copy()
         pos = ideal_position(p, target_pos, direction, t)

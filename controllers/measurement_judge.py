@@ -30,6 +30,7 @@ import numpy as np
 from .chase import ConstantVelocityKF, ground_intersection, range_from_size
 from .gimbal import pixel_to_ray
 from .safety import SafetyEnvelope
+from .small_vectors import norm
 from .target_prior import TargetClass
 from .track_loss import LossParams
 
@@ -102,6 +103,11 @@ class Judgement:
     new_candidate: bool = False
 
 
+def _row_dots(a: np.ndarray, b: np.ndarray) -> list[float]:
+    """Each row of ``a`` (n, 3) dotted with the same row of ``b``: ``a[i] @ b[i]``, bit for bit (numpy's dot)."""
+    return np.matmul(a[:, None, :], b[:, :, None])[:, 0, 0].tolist()
+
+
 def unit_confidence(value: float) -> float:
     """A confidence clipped to [0, 1], NaN as 0."""
     v = float(value)
@@ -150,8 +156,8 @@ class MeasurementJudge:
         self._anchor: tuple[float, np.ndarray] | None = None  # (frame time, estimate) at the loss
         self._extent_m = math.nan  # the target's apparent size (box extent at its range) while tracked, m
         self._seen_moving = False  # the target estimate has moved clearly (found/lost trackers' stop check)
-        # (frame time, filter velocity, its standard deviation) at each accepted measurement
-        self._vel_history: deque[tuple[float, np.ndarray, float]] = deque()
+        # (frame time, filter velocity, its standard deviation, its speed) at each accepted measurement
+        self._vel_history: deque[tuple[float, np.ndarray, float, float]] = deque()
         self.nis = math.nan  # normalised innovation squared of the latest measurement (chi-square, 3 dof)
 
     @property
@@ -177,7 +183,7 @@ class MeasurementJudge:
             position = ground_intersection(m.cam_pos, ray, tc.centre_height_m)
             if position is None:
                 return None, math.nan, "implausible: ray above the horizon"
-        rng = float(np.linalg.norm(position - m.cam_pos))
+        rng = norm(position - m.cam_pos)
         lp = self.loss
         if rng > lp.max_range_m:
             return None, math.nan, "implausible: too far"
@@ -229,7 +235,7 @@ class MeasurementJudge:
         """The box's largest side at the range of ``position``, m (NaN for airborne targets, ranged by size)."""
         if self.target.airborne:
             return math.nan
-        return float(max(m.box[2], m.box[3]) * np.linalg.norm(position - m.cam_pos) / self.platform.fx)
+        return float(max(m.box[2], m.box[3]) * norm(position - m.cam_pos) / self.platform.fx)
 
     def _remember_extent(self, m: Measurement, position: np.ndarray) -> None:
         extent = self._extent_of(m, position)
@@ -282,33 +288,54 @@ class MeasurementJudge:
         while hist and frame_time - hist[0][0] > lp.accel_window_s:
             hist.popleft()
         v = self.kf.x[3:6]
-        for t_ref, v_ref, sigma_ref in hist:  # every span from a quarter of the window up to the window
-            age = frame_time - t_ref
-            if age < 0.25 * lp.accel_window_s:
+        v_speed = norm(v)
+        quarter = 0.25 * lp.accel_window_s
+        spans = []  # every span from a quarter of the window up to the window (the history is in time order)
+        for entry in hist:
+            if frame_time - entry[0] < quarter:
                 break
-            speed = float(np.linalg.norm(v_ref))
-            along_max, across_max = self.target.velocity_change_limits(speed, age)
+            spans.append(entry)
+        if not spans:
+            return self._remember_velocity(frame_time)
+        # the vector work of all spans at once: the same elementwise operations as per span, and numpy's dot for
+        # each row (a stacked 1x3 by 3x1 matmul is numpy's dot), so the same bits
+        v_refs = np.array([entry[1] for entry in spans])  # (n, 3)
+        dvs = v - v_refs
+        dots = _row_dots(dvs, v_refs)
+        # along = (dv . v_ref) / speed where the earlier velocity has a direction (speed > its sigma)
+        divisors = [entry[3] if entry[3] > entry[2] else 1.0 for entry in spans]
+        alongs = [d / s for d, s in zip(dots, divisors)]
+        across = dvs - np.array(alongs)[:, None] * v_refs / np.array(divisors)[:, None]  # dv - along v_ref / speed
+        across_sq = _row_dots(across, across)
+        dv_sq = _row_dots(dvs, dvs)
+        limits, max_accel = self.target.velocity_change_limits, self.target.max_accel_mps2
+        for (t_ref, _, sigma_ref, speed), along, across2, dv2 in zip(spans, alongs, across_sq, dv_sq):
+            age = frame_time - t_ref
+            along_max, across_max = limits(speed, age)
             tol = lp.accel_slack_mps + sigma_ref
-            dv = v - v_ref
             # the speed itself changes by at most the along-path limit, whatever the turn
-            physical = abs(float(np.linalg.norm(v)) - speed) <= self.target.max_accel_mps2 * age + tol
+            physical = abs(v_speed - speed) <= max_accel * age + tol
             if physical and speed > sigma_ref:
-                along = float(dv @ v_ref) / speed
-                across = float(np.linalg.norm(dv - along * v_ref / speed))
-                physical = abs(along) <= along_max + tol and across <= across_max + tol
+                physical = abs(along) <= along_max + tol and math.sqrt(across2) <= across_max + tol
             elif physical:
-                physical = float(np.linalg.norm(dv)) <= along_max + tol
+                physical = math.sqrt(dv2) <= along_max + tol
             if not physical:
                 self.kf.x, self.kf.P = x, P
                 return "implausible: acceleration"
-        hist.append((frame_time, self.kf.x[3:6].copy(), math.sqrt(float(np.trace(self.kf.P[3:6, 3:6])) / 3)))
+        return self._remember_velocity(frame_time)
+
+    def _remember_velocity(self, frame_time: float) -> str:
+        """Keep the target filter's velocity, its standard deviation and its speed at an accepted measurement."""
+        v_now = self.kf.x[3:6].copy()
+        sigma = math.sqrt(float(np.trace(self.kf.P[3:6, 3:6])) / 3)
+        self._vel_history.append((frame_time, v_now, sigma, norm(v_now)))
         return "ok"
 
     def _fuse(self, kf: ConstantVelocityKF, position: np.ndarray, std: float) -> None:
         kf.update(position, std)
         # the estimate stays on the town's ground and within what the target can do
         kf.x[0:3] = self.envelope.clamp_target(kf.x[0:3])
-        speed = float(np.linalg.norm(kf.x[3:6]))
+        speed = norm(kf.x[3:6])
         if speed > self.target.max_speed_mps:
             kf.x[3:6] *= self.target.max_speed_mps / speed
 
@@ -347,7 +374,7 @@ class MeasurementJudge:
             cand.reset()
             return Judgement("weak")
         reach = lp.recover_gate_m + self.target.max_speed_mps * max(m.frame_time - anchor_t, 0.0)
-        if np.linalg.norm((position - anchor_pos)[:2]) > reach:
+        if norm((position - anchor_pos)[:2]) > reach:
             cand.reset()
             return Judgement("gate")
         extent = self._extent_of(m, position)

@@ -81,6 +81,7 @@ class Airspace:
         d = self.discs
         if not len(d):
             return -math.inf
+        start_xy = np.asarray(start_xy, float)
         seg = np.asarray(end_xy, float) - start_xy
         rel = d[:, :2] - start_xy[None, :]
         n2 = float(seg @ seg)

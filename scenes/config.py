@@ -163,6 +163,29 @@ class TruthConfig:
 
 
 @dataclass(frozen=True, kw_only=True)
+class OnboardConfig:
+    """When the onboard computer runs the tracker and when its results reach the flight stack.
+
+    ``fixed``: every frame is tracked and its result lands ``latency_frames``
+    after exposure. ``compute``: the tracker takes the newest frame whenever it
+    is free, is busy for ``cost_ms * speed_factor`` (frames exposed meanwhile
+    are never tracked), and its result lands that long plus ``transport_ms``
+    after exposure, on the next control step; all in sim time, so a run
+    replays from its recorded ``cost_ms``. ``measured``: the same, from each
+    frame's measured wall time instead (not reproducible).
+    """
+
+    timing: Literal["fixed", "compute", "measured"] = "fixed"
+    speed_factor: float = 1.0  # how many times slower the onboard computer is than this machine; range (0, 100]
+    # the tracker's per-frame cost on this machine, ms (compute timing); 0 = calibrate before the flight;
+    # 0 or (0, 60000]
+    cost_ms: float = 0.0
+    calibration_frames: int = 30  # frames timed by the calibration (their median is the cost); range [1, 1000]
+    calibration_warmup: int = 5  # frames tracked before the timed ones (caches, JIT); range [0, 1000]
+    transport_ms: float = 0.0  # link delay from the end of the compute to the flight stack, ms; range [0, 10000]
+
+
+@dataclass(frozen=True, kw_only=True)
 class SceneConfig:
     """A whole scenario."""
 
@@ -182,6 +205,7 @@ class SceneConfig:
     disturbances: DisturbanceConfig = field(default_factory=DisturbanceConfig)
     truth: TruthConfig = field(default_factory=TruthConfig)
     flight: FlightStackParams = field(default_factory=FlightStackParams)  # the onboard autonomy's tuning
+    onboard: OnboardConfig = field(default_factory=OnboardConfig)  # the tracker's computing time (timing model)
 
     @property
     def chase(self) -> ChaseParams:

@@ -214,6 +214,11 @@ _RANGES: tuple[tuple[str, Any, str], ...] = (
     ("disturbances.sensor_noise_std", *_in(0, 100)),
     ("disturbances.exposure_gain", *_in(0.05, 10)),
     ("disturbances.jpeg_quality", lambda v: 0 <= v <= 100, "must be in [0, 100] (0 = off)"),
+    ("onboard.speed_factor", *_in(0, 100, "times slower than this machine", **_POSITIVE)),
+    ("onboard.cost_ms", *_in(0, 60_000, "ms (0 = calibrate before the flight)")),
+    ("onboard.calibration_frames", *_in(1, 1000, "frames")),
+    ("onboard.calibration_warmup", *_in(0, 1000, "frames")),
+    ("onboard.transport_ms", *_in(0, 10_000, "ms")),
     # the onboard autonomy: gains a real cascade could run with, limits a real airframe could reach
     ("flight.vehicle.pos_kp", *_each(0, 20, "1/s", **_POSITIVE)),
     ("flight.vehicle.vel_kp", *_each(0, 50, "1/s", **_POSITIVE)),

@@ -16,7 +16,7 @@ from sim.signals import StopSignals
 
 NAME = "run"
 LOADS_SCENES = True
-MAX_ONBOARD_SPEED = 100.0  # --onboard-speed: slower than this, the tracker would hardly ever update
+MAX_ONBOARD_SPEED = 100.0  # --onboard-speed (onboard.speed_factor's range): slower, the tracker hardly ever updates
 
 
 def register(subparsers) -> None:
@@ -32,9 +32,11 @@ def register(subparsers) -> None:
     run.add_argument("--overwrite", action="store_true",
                      help="replace a previous run in --out (its summary, frames and log are removed first)")
     run.add_argument("--realtime", action="store_true",
-                     help="delay results by measured compute time and skip frames while busy (non-deterministic)")
+                     help="short for --set onboard.timing=measured: delay results by the measured compute time and "
+                          "skip frames while busy (not reproducible; onboard.timing=compute is, from a cost)")
     run.add_argument("--onboard-speed", type=float, default=None,
-                     help="with --realtime: how many times slower the onboard computer is than this one (default 1)")
+                     help="with --realtime: short for --set onboard.speed_factor=F, how many times slower the onboard "
+                          "computer is than this one (default 1)")
     run.add_argument("--no-rrd", action="store_true", help="do not write a rerun log")
     run.add_argument("--rrd", help="rerun log path (default RUN_DIR/run.rrd)")
     run.add_argument("--spawn", action="store_true", help="open a rerun viewer and stream to it")
@@ -60,7 +62,7 @@ def _check_run_arguments(args: argparse.Namespace) -> None:
         raise CLIError(f"--duration must be positive, at most {MAX_DURATION_S:g} s, got {args.duration}")
     if args.onboard_speed is not None:
         if not args.realtime:
-            raise CLIError("--onboard-speed only applies with --realtime")
+            raise CLIError("--onboard-speed only applies with --realtime (otherwise: --set onboard.speed_factor=F)")
         if not (math.isfinite(args.onboard_speed) and 0 < args.onboard_speed <= MAX_ONBOARD_SPEED):
             raise CLIError(f"--onboard-speed must be in (0, {MAX_ONBOARD_SPEED:g}] (times slower than this machine), "
                            f"got {args.onboard_speed}")
@@ -88,6 +90,10 @@ def run(args: argparse.Namespace) -> int:
         overrides = parse_assignments(args.set)
         if args.seed is not None:
             overrides["seed"] = args.seed
+        if args.realtime:  # the older flags name the measured onboard timing
+            overrides["onboard.timing"] = "measured"
+            if args.onboard_speed is not None:
+                overrides["onboard.speed_factor"] = args.onboard_speed
         cfg = load_scene(args.scene, overrides)
         _check_run_length(args, cfg)
         claimed = args.out is None
@@ -121,9 +127,7 @@ def _fly(args: argparse.Namespace, cfg, out: Path, rrd: Path | None, stop: StopS
     """Build the loop, run it and write the summary into the prepared folder ``out``; returns the exit code."""
     from sim.loop.runner import ClosedLoop, RunOptions
 
-    options = RunOptions(tracker=args.tracker, duration_s=args.duration, realtime=args.realtime,
-                         onboard_speed=args.onboard_speed if args.onboard_speed is not None else 1.0,
-                         cn_table=args.cn_table or "auto")
+    options = RunOptions(tracker=args.tracker, duration_s=args.duration, cn_table=args.cn_table or "auto")
     with contextlib.ExitStack() as serving:
         connect = args.connect
         if args.serve_web:  # the rerun executable serves it, bound to --bind (the SDK's server takes no address)
@@ -207,6 +211,14 @@ def _fly_observed(args, cfg, out: Path, loop, rrd: Path | None, connect: str | N
     print(f"  runtime      {rt['sim_seconds']:.1f} s simulated in {rt['wall_seconds']:.1f} s "
           f"(x{fmt(rt['realtime_factor'], '.2f')} real time), tracker {fmt(rt['tracker_fps'], '.0f')} fps, "
           f"render {fmt(rt['render_fps'], '.0f')} fps{'' if summary['deterministic'] else '  [non-deterministic run]'}")
+    ob = summary.get("onboard")
+    if ob is not None:
+        cost = "measured" if ob["cost_ms"] is None else f"{ob['cost_ms']:.3f} ms"
+        age = fmt(ob["median_result_age_s"], ".3f")
+        print(f"  onboard      {ob['timing']}: cost {cost} x{ob['speed_factor']:g}"
+              f"{' (calibrated; replay with --set onboard.cost_ms=' + repr(ob['cost_ms']) + ')' if ob['calibrated'] else ''}"
+              f", tracked {ob['frames_tracked']}/{ob['frames_tracked'] + ob['frames_skipped']} frames, "
+              f"median result age {age} s")
     if record.error:
         print(f"uavtrack run: error: {record.error} (partial results written to {out})", file=sys.stderr)
         return stop.exit_code if record.error == "interrupted" else EXIT_BAD_INPUT

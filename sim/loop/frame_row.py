@@ -49,6 +49,9 @@ class FrameRow:
     truth_s: float  # wall time of the ground truth, s
     track_s: float  # wall time of the tracker update, s
     control_s: float  # wall time of the frame's control steps, s
+    # age at the exposure of the newest tracker result the flight stack holds, s (onboard timing "compute" or
+    # "measured" only; NaN before the first result)
+    result_age_s: float = math.nan
 
 
 def rotation_to_quat(rot: np.ndarray) -> np.ndarray:
@@ -90,16 +93,30 @@ CSV_LAYOUT: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("render_s", ("render_ms",)), ("truth_s", ("truth_ms",)), ("track_s", ("track_ms",)), ("control_s", ("control_ms",)),
 )
 CSV_COLUMNS: tuple[str, ...] = tuple(c for _, cols in CSV_LAYOUT for c in cols)
+# appended when the tracker's computing time is modelled (onboard timing "compute" or "measured"): runs with
+# "fixed" timing keep the columns above, byte for byte
+ONBOARD_LAYOUT: tuple[tuple[str, tuple[str, ...]], ...] = (("result_age_s", ("result_age_s",)),)
+ONBOARD_COLUMNS: tuple[str, ...] = CSV_COLUMNS + tuple(c for _, cols in ONBOARD_LAYOUT for c in cols)
+_SECONDS = ("result_age_s", "standoff_error_m")  # written as they are (the other *_s fields are wall times, in ms)
 
 
-def csv_values(row: FrameRow) -> list:
-    """The values of one ``frames.csv`` line, in :data:`CSV_COLUMNS` order."""
+def csv_columns(onboard: bool = False) -> tuple[str, ...]:
+    """The ``frames.csv`` header (``onboard``: the run models the tracker's computing time)."""
+    return ONBOARD_COLUMNS if onboard else CSV_COLUMNS
+
+
+def _layout(onboard: bool):
+    return CSV_LAYOUT + ONBOARD_LAYOUT if onboard else CSV_LAYOUT
+
+
+def csv_values(row: FrameRow, onboard: bool = False) -> list:
+    """The values of one ``frames.csv`` line, in :func:`csv_columns` order."""
     out: list = []
-    for name, cols in CSV_LAYOUT:
+    for name, cols in _layout(onboard):
         v = getattr(row, name)
         if name.endswith("_rot"):
             out.extend(f"{x:.6f}" for x in rotation_to_quat(v))
-        elif name.endswith("_s") and name != "standoff_error_m":
+        elif name.endswith("_s") and name not in _SECONDS:
             out.append(f"{1e3 * v:.3f}")
         elif isinstance(v, np.ndarray):
             out.extend(f"{x:.6g}" for x in v)
@@ -112,18 +129,18 @@ def csv_values(row: FrameRow) -> list:
     return out
 
 
-def row_values(row: FrameRow) -> dict[str, float | int | bool | str]:
+def row_values(row: FrameRow, onboard: bool = False) -> dict[str, float | int | bool | str]:
     """One frame's figures as plain Python values under the ``frames.csv`` column names.
 
     The same numbers as :func:`csv_values`, unrounded: rotations as
     quaternions, wall times in ms, booleans as ``bool``.
     """
     out: dict[str, float | int | bool | str] = {}
-    for name, cols in CSV_LAYOUT:
+    for name, cols in _layout(onboard):
         v = getattr(row, name)
         if name.endswith("_rot"):
             out.update(zip(cols, (float(x) for x in rotation_to_quat(v))))
-        elif name.endswith("_s") and name != "standoff_error_m":
+        elif name.endswith("_s") and name not in _SECONDS:
             out[cols[0]] = 1e3 * float(v)
         elif isinstance(v, np.ndarray):
             out.update(zip(cols, (float(x) for x in v)))

@@ -15,7 +15,7 @@ from scenes.config import SceneConfig
 from tracker.benchmark.metrics import PRECISION_THRESHOLD_PX, SUCCESS_THRESHOLDS, overlaps
 
 from ..sensors.camera import Intrinsics
-from .frame_row import CSV_COLUMNS, FrameRow, csv_values
+from .frame_row import FrameRow, csv_columns, csv_values
 
 VISIBLE_MIN = 0.1  # frames whose visible fraction is below this are not scored for tracking
 
@@ -92,7 +92,8 @@ class RunRecord:
     cfg : SceneConfig
     tracker : str
     deterministic : bool
-        False when results depend on this machine (``--realtime``, or a tracker that cannot be seeded).
+        False when results depend on this machine (``onboard.timing = "measured"``, or a tracker that cannot be
+        seeded).
     n_planned : int
     intrinsics : Intrinsics
     frames_csv : Path, optional
@@ -103,6 +104,12 @@ class RunRecord:
         self.cfg, self.tracker, self.deterministic, self.n_planned = cfg, tracker, deterministic, n_planned
         self.tracker_features: list[str] = []  # the features the tracker ran on (gray + fHOG without a CN table)
         self.intrinsics = intrinsics
+        # onboard timing "compute"/"measured": the timing model's description (sim.loop.onboard), set by the runner;
+        # summary.json gets an "onboard" section and frames.csv a result_age_s column. None ("fixed"): neither.
+        self._onboard_cols = cfg.onboard.timing != "fixed"
+        self.onboard: dict | None = None
+        self._tracked = 0
+        self._ages = array("d")
         self.events: list[dict] = []
         self.error: str | None = None
         self.wall_seconds = self.physics_seconds = 0.0
@@ -127,7 +134,7 @@ class RunRecord:
         self._csv: _RowFile | None = None
         if frames_csv is not None:
             frames_csv.parent.mkdir(parents=True, exist_ok=True)
-            self._csv = _RowFile(frames_csv, CSV_COLUMNS)
+            self._csv = _RowFile(frames_csv, csv_columns(self._onboard_cols))
 
     def __len__(self) -> int:
         return self.n
@@ -145,7 +152,7 @@ class RunRecord:
             The row could not be written; the frame is not counted.
         """
         if self._csv is not None:
-            self._csv.write(csv_values(row))
+            self._csv.write(csv_values(row, self._onboard_cols))
         self.n += 1
         self.last = row
         truth, track = row.truth_box, row.track_box
@@ -193,7 +200,10 @@ class RunRecord:
         if truth_ok:
             self._diag.append(math.hypot(truth[2], truth[3]))
         if row.tracked:
+            self._tracked += 1
             self._track_times.append(row.track_s)
+        if math.isfinite(row.result_age_s):
+            self._ages.append(row.result_age_s)
         self._render_times.append(row.render_s)
         for key in self._split:
             self._split[key] += getattr(row, f"{key}_s")
@@ -289,4 +299,7 @@ def summarise(rec: RunRecord) -> dict:
     }
     for section in ("tracking", "closed_loop", "effort", "runtime", "disturbances"):
         summary[section] = {k: _none_if_nan(v) for k, v in summary[section].items()}
+    if rec.onboard is not None:  # "fixed" timing adds no key: summaries of earlier runs compare equal
+        summary["onboard"] = {**rec.onboard, "frames_tracked": rec._tracked, "frames_skipped": n - rec._tracked,
+                              "median_result_age_s": float(np.median(rec._ages)) if len(rec._ages) else None}
     return summary

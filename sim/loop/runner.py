@@ -29,6 +29,7 @@ from .frame_interval import FlightTimes, FrameInterval
 from .frame_row import FrameRow
 from .jitter import JitterMeter
 from .latency import LatencyQueue
+from .onboard import OnboardTimeline
 from .oracle import Oracle
 from .record import RecordWriteError, RunRecord
 from .tracker_process import InlineTracker, TrackerProcess
@@ -42,8 +43,6 @@ class RunOptions:
 
     tracker: str = "cpcf"  # tracker spec (tracker.specs: built-in, entry point or module:attr), or "oracle"
     duration_s: float | None = None  # overrides the scene's duration, s
-    realtime: bool = False  # delay results by measured compute time * onboard_speed and skip busy frames
-    onboard_speed: float = 1.0  # onboard computer slowness vs. this machine (2 = twice as slow)
     cn_table: object = "auto"  # Color Names table for CPCF-family trackers
     tracker_process: bool = True  # track in a second process while the next frame renders (latency >= 1 frame)
 
@@ -61,7 +60,7 @@ class _Exposure:
     truth_s: float
     brightness: float
     control_s: float = 0.0
-    submitted: bool = False  # handed to the tracker (not when a realtime run's onboard computer was busy)
+    submitted: bool = False  # handed to the tracker (not when the onboard computer was busy: onboard timing)
     collected: bool = False
     result: object = None  # TrackResult, once collected
     track_s: float = 0.0
@@ -100,7 +99,8 @@ def airspace_of(world: World) -> Airspace:
 
 
 def frame_row(*, k: int, t: float, truth, state: VehicleState, telemetry, result, confidence: float, chase,
-              brightness: float, render_s: float, truth_s: float, track_s: float, control_s: float) -> FrameRow:
+              brightness: float, render_s: float, truth_s: float, track_s: float, control_s: float,
+              result_age_s: float = math.nan) -> FrameRow:
     """One frame's :class:`FrameRow` from what was read at its exposure instant and its tracker result.
 
     Parameters
@@ -116,6 +116,9 @@ def frame_row(*, k: int, t: float, truth, state: VehicleState, telemetry, result
         ``result``'s score on the common 0-1 scale (NaN when not tracked).
     chase : ChaseParams
         For the standoff error.
+    result_age_s : float
+        Age at the exposure of the newest result the flight stack holds, s
+        (onboard timing ``compute``/``measured``; NaN otherwise and before the first).
     """
     res, tr, st, tel = result, truth, state, telemetry
     nan4 = np.full(4, math.nan)
@@ -132,7 +135,8 @@ def frame_row(*, k: int, t: float, truth, state: VehicleState, telemetry, result
         target_est=tel.target_est, target_vel_est=tel.target_vel_est, setpoint_pos=tel.setpoint_pos,
         mode=tel.mode, lost=tel.lost,
         standoff_error_m=standoff_error(chase, st.position, tr.position, tr.velocity, t),
-        brightness=brightness, render_s=render_s, truth_s=truth_s, track_s=track_s, control_s=control_s)
+        brightness=brightness, render_s=render_s, truth_s=truth_s, track_s=track_s, control_s=control_s,
+        result_age_s=result_age_s)
 
 
 class ClosedLoop:
@@ -155,7 +159,7 @@ class ClosedLoop:
         self.cfg, self.options, self.observer, self.frames_csv = cfg, options, observer, frames_csv
         r = cfg.rates
         self.source = source = resolve_tracker(options.tracker, allow_oracle=True)  # a bad spec fails here, first
-        pipelined = (options.tracker_process and source.kind != "oracle" and not options.realtime
+        pipelined = (options.tracker_process and source.kind != "oracle" and cfg.onboard.timing == "fixed"
                      and cfg.latency_control_steps >= r.control_hz // r.camera_hz)
         # the child imports and warms its tracker up while the world builds
         process = TrackerProcess(options.tracker, (cfg.camera.height, cfg.camera.width, 3),
@@ -200,13 +204,19 @@ class ClosedLoop:
         self._cpf = r.control_hz // r.camera_hz
         duration = opt.duration_s if opt.duration_s is not None else cfg.duration_s
         n_frames = int(round(duration * r.camera_hz))
-        # with at least a frame of latency, frame k's result is collected only once frame k+1 is captured
-        deferred = not opt.realtime and cfg.latency_control_steps >= self._cpf
-        deterministic = getattr(self.tracker, "deterministic", True) and not opt.realtime
-        self._queue, self._busy_until, self._progress = LatencyQueue(), -1.0, progress
+        self._unfinished: list[_Exposure] = []  # frames captured whose rows are not recorded yet, oldest first
+        try:
+            self._onboard = self._onboard_timeline()
+        except BaseException:
+            self._close()
+            raise
+        # with at least a frame of latency, frame k's result is collected only once frame k+1 is captured;
+        # with onboard timing, each frame is tracked at once (the model says when its result lands)
+        deferred = not self._onboard.active and cfg.latency_control_steps >= self._cpf
+        deterministic = getattr(self.tracker, "deterministic", True) and self._onboard.reproducible
+        self._queue, self._progress = LatencyQueue(), progress
         self._shown = np.empty_like(self.capture.bgr) if deferred and self.observer is not None else None
         self._wall0 = time.perf_counter()
-        self._unfinished: list[_Exposure] = []  # frames captured whose rows are not recorded yet, oldest first
         try:
             # raises RecordWriteError (after _close) when even frames.csv's header cannot be written
             rec = self.record = RunRecord(cfg, opt.tracker, deterministic, n_frames, self.K, self.frames_csv)
@@ -214,6 +224,7 @@ class ClosedLoop:
             self._close()
             raise
         rec.tracker_features = list(self.tracking.features)
+        rec.onboard = self._onboard.describe() if self._onboard.active else None
         try:
             for k in range(n_frames):
                 if self.stop_requested:
@@ -242,6 +253,16 @@ class ClosedLoop:
             self._close()
         return rec
 
+    def _onboard_timeline(self) -> OnboardTimeline:
+        """The run's onboard timing model; a ``compute`` run without a ``cost_ms`` calibrates it here, first."""
+        o = self.cfg.onboard
+        if o.timing != "compute" or o.cost_ms > 0:
+            return OnboardTimeline(self.cfg)
+        from .calibration import calibrate_cost_ms
+
+        cost = calibrate_cost_ms(self.cfg, self.options.tracker, cn_table=self.options.cn_table)
+        return OnboardTimeline(self.cfg, cost_ms=cost, calibrated=True)
+
     def _expose(self, k: int) -> _Exposure:
         """Capture frame ``k`` and read everything at its exposure instant."""
         e = self.interval.expose(k)
@@ -249,8 +270,8 @@ class ClosedLoop:
                          render_s=e.render_s, truth_s=e.truth_s, brightness=float(e.images[0][::8, ::8].mean()))
 
     def _submit(self, ex: _Exposure) -> None:
-        if self.options.realtime and ex.k > 0 and ex.t < self._busy_until:
-            return  # the onboard computer is still busy with an earlier frame
+        if not self._onboard.takes(ex.t):
+            return  # the onboard computer is still busy with an earlier frame: this one is never tracked
         init_box = ex.truth.box if ex.k == 0 else None
         if self.oracle is not None:
             self.oracle.submit(ex.k, self.capture.bgr, init_box, truth_box=ex.truth.box)
@@ -268,13 +289,8 @@ class ClosedLoop:
         except TrackerInputError as exc:
             exc.frame = ex.k  # the frame it failed on: later frames may already be captured
             raise
-        steps = self.cfg.latency_control_steps
-        if self.options.realtime:
-            delay = self.options.onboard_speed * ex.track_s
-            self._busy_until = ex.t + delay
-            steps = math.ceil(delay * self.cfg.rates.control_hz - 1e-9)
         dt_ctrl = 1.0 / self.cfg.rates.control_hz
-        step = ex.k * self._cpf + steps
+        step = self._onboard.arrival_step(ex.k, ex.t, ex.track_s)
         self._queue.push(step, Measurement(frame_time=ex.t, available_time=step * dt_ctrl,
                                            box=np.asarray(ex.result.box, float), score=float(ex.result.score),
                                            confidence=float(ex.result.confidence), cam_pos=ex.state.cam_pos,
@@ -306,9 +322,10 @@ class ClosedLoop:
             self._collect(ex)
         res = ex.result
         confidence = float(res.confidence) if res is not None else math.nan
+        age = self._onboard.result_age(ex.k, ex.t) if self._onboard.active else math.nan
         row = frame_row(k=ex.k, t=ex.t, truth=ex.truth, state=ex.state, telemetry=ex.telemetry, result=res,
                         confidence=confidence, chase=self.cfg.chase, brightness=ex.brightness, render_s=ex.render_s,
-                        truth_s=ex.truth_s, track_s=ex.track_s, control_s=ex.control_s)
+                        truth_s=ex.truth_s, track_s=ex.track_s, control_s=ex.control_s, result_age_s=age)
         self.record.add(row)
         if self.observer is not None:
             self.observer.on_frame(row, image, res)

@@ -30,6 +30,7 @@ from scenes.loader import MAX_RESOLUTION_PX, load_scene
 
 from ..loop.frame_interval import FlightTimes, FrameInterval, vehicle_state
 from ..loop.frame_row import row_values
+from ..loop.onboard import OnboardTimeline
 from ..loop.oracle import Oracle
 from ..loop.runner import airspace_of, frame_row, platform_of
 from ..loop.tracker_process import InlineTracker
@@ -80,7 +81,13 @@ class ActiveTrackingEnv(gymnasium.Env):
         A tracker registry name or ``"oracle"``: it runs on the full-resolution
         frame and its result becomes the ``track`` observation, ``latency_frames``
         (rounded up) frames late, as the scene's latency delays it for the
-        flight stack. None: no tracker, no ``track`` entry.
+        flight stack. With ``onboard.timing = "compute"`` (or ``"measured"``)
+        the scene's onboard timing model decides instead
+        (:mod:`sim.loop.onboard`): frames exposed while the tracker is busy
+        are not tracked, and ``track`` is the newest result that has arrived
+        by the frame's exposure; a ``compute`` scene without ``cost_ms`` is
+        calibrated once, at the first reset (:attr:`onboard_cost_ms`). None:
+        no tracker, no ``track`` entry.
     lost_after_s : float
         The episode terminates when the target's centre has been outside the image this long, s.
     max_steps : int, optional
@@ -183,6 +190,9 @@ class ActiveTrackingEnv(gymnasium.Env):
         self._parts: list = []  # what holds GL contexts or child state, closed at the next reset and at close()
         self._done = True
         self._gl_checked = False
+        # the tracker's per-frame cost the compute timing runs on, ms (the scene's, or calibrated at the first reset)
+        self.onboard_cost_ms: float | None = None
+        self._onboard_calibrated = False
 
     # ------------------------------------------------------------ episode
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -240,7 +250,25 @@ class ActiveTrackingEnv(gymnasium.Env):
         self._lost_frames = math.ceil(self.lost_after_s * r.camera_hz - 1e-9)
         self._target_prior = cfg.flight.prior.of(cfg.target.kind)
         self._results: deque = deque(maxlen=self.track_delay_frames + 1)
+        self._onboard = self._onboard_timeline(cfg)
+        self._arrived: deque = deque()  # onboard timing: (available control step, result), oldest first
+        self._held = None  # onboard timing: the newest result that has arrived
         self._image = np.empty((height, width, 3), np.uint8)
+
+    def _onboard_timeline(self, cfg) -> OnboardTimeline:
+        """This episode's onboard timing model (a compute scene without a cost is calibrated at the first reset)."""
+        o = cfg.onboard
+        if o.timing != "compute" or self.tracker is None:
+            return OnboardTimeline(cfg)
+        if self.onboard_cost_ms is None:
+            if o.cost_ms > 0:
+                self.onboard_cost_ms = o.cost_ms
+            else:
+                from ..loop.calibration import calibrate_cost_ms
+
+                self.onboard_cost_ms = calibrate_cost_ms(cfg, self.tracker, cn_table=self.cn_table)
+                self._onboard_calibrated = True
+        return OnboardTimeline(cfg, cost_ms=self.onboard_cost_ms, calibrated=self._onboard_calibrated)
 
     def step(self, action):
         if self._done:
@@ -292,7 +320,7 @@ class ActiveTrackingEnv(gymnasium.Env):
         e = self.interval.expose(k)
         t, state, truth = e.t, e.state, e.truth
         small, frame = e.images[0], e.images[-1]  # the observation; the tracker's frame (the same without one)
-        result, track_s = self._track(k, frame, truth.box)
+        result, track_s = self._track(k, t, frame, truth.box)
         self._out_frames = 0 if truth.in_frame else self._out_frames + 1
         cv2.cvtColor(small, cv2.COLOR_BGR2RGB, dst=self._image)
         obs = {"image": self._image.copy(), "gimbal": self._gimbal_obs(state), "vehicle": self._vehicle_obs(state)}
@@ -305,8 +333,9 @@ class ActiveTrackingEnv(gymnasium.Env):
                               confidence=confidence, verdict="none")
         row = frame_row(k=k, t=t, truth=truth, state=state, telemetry=telemetry, result=result, confidence=confidence,
                         chase=self.cfg.chase, brightness=float(frame[::8, ::8].mean()), render_s=e.render_s,
-                        truth_s=e.truth_s, track_s=track_s, control_s=self.timing.get("control_ms", 0.0) / 1e3)
-        values = row_values(row)
+                        truth_s=e.truth_s, track_s=track_s, control_s=self.timing.get("control_ms", 0.0) / 1e3,
+                        result_age_s=self._onboard.result_age(k, t) if self._onboard.active else math.nan)
+        values = row_values(row, onboard=self._onboard.active)
         self.timing = {**self.timing, **{c: values.pop(c) for c in WALL_TIME_COLUMNS}}
         box = np.asarray(truth.box, float)
         info = _finite_or_none(values)
@@ -323,24 +352,38 @@ class ActiveTrackingEnv(gymnasium.Env):
         self._last_obs_value, self._last_info = obs, info
         return obs, info
 
-    def _track(self, k: int, frame: np.ndarray, truth_box: np.ndarray):
-        """Frame ``k``'s tracker result (initialised on the truth at frame 0) and its compute time, s."""
-        if self._tracking is None:
+    def _track(self, k: int, t: float, frame: np.ndarray, truth_box: np.ndarray):
+        """Frame ``k``'s tracker result (initialised on the truth at frame 0) and its compute time, s.
+
+        (None, 0.0) without a tracker and on a frame the onboard computer was too busy to take.
+        """
+        if self._tracking is None or not self._onboard.takes(t):
             return None, 0.0
         if isinstance(self._tracking, Oracle):  # the ground truth reaches the oracle alone
             self._tracking.submit(k, frame, truth_box if k == 0 else None, truth_box=truth_box)
         else:
             self._tracking.submit(k, frame, truth_box if k == 0 else None)
         result, seconds = self._tracking.collect()
-        self._results.append(result)
+        if self._onboard.active:
+            self._arrived.append((self._onboard.arrival_step(k, t, seconds), result))
+        else:
+            self._results.append(result)
         return result, seconds
 
     def _track_obs(self) -> np.ndarray:
         """The newest result the latency lets through, as box fractions and confidence (zeros when none)."""
         out = np.zeros(5, np.float32)
-        if len(self._results) <= self.track_delay_frames:
+        if self._onboard.active:
+            now = self._k * self.interval.ctrl_per_frame
+            while self._arrived and self._arrived[0][0] <= now:
+                self._held = self._arrived.popleft()[1]
+            res = self._held
+            if res is None:
+                return out
+        elif len(self._results) <= self.track_delay_frames:
             return out
-        res = self._results[0]
+        else:
+            res = self._results[0]
         box = np.asarray(res.box, float)
         if not np.all(np.isfinite(box)):
             return out

@@ -150,6 +150,7 @@ def write_report(sweep: Sweep, records: list[dict], out: Path, planned: int | No
              "baseline.", ""]
     lines += _code_lines(out / "summary.json")
     lines += _throughput_lines(out / "summary.json")
+    lines += _calibration_lines(out)
     lines += _crash_rule_lines(crashed)
     lines += _verdict_lines(sweep, rows, significant)
     lines += _unoccluded_lines(sweep, records, rows, clear, params)
@@ -321,6 +322,26 @@ def _throughput_lines(path: Path) -> list[str]:
         line += (f" Per run, mean: {pr['wall_s']:.1f} s wall for {pr.get('sim_s') or 0:g} s simulated ({split}; "
                  "machine-dependent, kept out of the run records' comparable part).")
     return [line, ""]
+
+
+def _calibration_lines(out: Path) -> list[str]:
+    """Each tracker's calibrated onboard cost (``OUT/calibration.json``), when the sweep flew compute timing."""
+    from .onboard_costs import read_costs
+
+    try:
+        data = read_costs(out)
+    except SceneError:
+        return ["**Onboard cost**: `calibration.json` is unreadable, so the costs the runs flew are not known.", ""]
+    if data is None:
+        return []
+    costs = ", ".join(f"`{t}` {ms:.3f} ms ({1e3 / ms:.0f} fps)" if ms > 0 else f"`{t}` {ms:.3f} ms"
+                      for t, ms in data["cost_ms"].items())
+    where = ", ".join(f"`{k}` = {_fmt_value(v)}" for k, v in sorted((data.get("params") or {}).items()))
+    return [f"**Onboard cost** (`onboard.timing = \"compute\"`): each tracker's per-frame cost on this machine, the "
+            f"median update time over {data.get('frames')} frames after {data.get('warmup')} warm-up frames of "
+            f"`{data.get('scene')}` (seed {data.get('seed')}{', ' + where if where else ''}), calibrated once before "
+            f"its runs: {costs}. Every run of a tracker flies that cost times `onboard.speed_factor` "
+            "(`calibration.json`).", ""]
 
 
 def _verdict_lines(sweep: Sweep, rows: list[stats.PairedRow], significant: list[stats.PairedRow]) -> list[str]:

@@ -51,6 +51,7 @@ from sim.seeds import MAX_SEED
 from sim.signals import StopSignals
 
 from . import machine, stats
+from .onboard_costs import needs_cost, sweep_costs
 from .pool import SweepWarning, WorkerPool, usable_cores
 
 INTERRUPTED = "interrupted"  # the runner's error for a run stopped by a signal: such a run has no record
@@ -289,7 +290,8 @@ def choose_tracking(tracking: Tracking, workers: int, ray: bool) -> bool:
     return not ray and 2 * max(1, workers) <= usable_cores()
 
 
-def execute(spec: RunSpec, tracker_process: bool = True, reuse_builds: bool = False) -> dict:
+def execute(spec: RunSpec, tracker_process: bool = True, reuse_builds: bool = False,
+            onboard_costs: dict[str, float] | None = None) -> dict:
     """Run one spec to completion and return its result record.
 
     A failing run is recorded, never raised: ``outcome`` is ``completed``,
@@ -304,6 +306,11 @@ def execute(spec: RunSpec, tracker_process: bool = True, reuse_builds: bool = Fa
     ends): runs are handed out seed by seed with the trackers innermost, so a
     worker's next run is mostly the same scene and seed with another tracker,
     and skips most of the build. The results are bit-identical.
+
+    ``onboard_costs`` ({tracker: ms}, :mod:`sim.experiments.onboard_costs`)
+    gives a run whose scene would calibrate its tracker's cost
+    (``onboard.timing = "compute"``, no ``cost_ms``) the sweep's calibrated
+    cost instead; it is not part of the run's params or id.
     """
     import sim  # noqa: F401  (MUJOCO_GL before mujoco loads)
     from sim.loop.record import summarise
@@ -316,6 +323,8 @@ def execute(spec: RunSpec, tracker_process: bool = True, reuse_builds: bool = Fa
             "tracker": spec.tracker, "seed": spec.seed, "duration_s": spec.duration_s}
     try:
         cfg = load_scene(spec.base_scene, spec.overrides())
+        if onboard_costs and spec.tracker in onboard_costs and needs_cost(cfg):
+            cfg = load_scene(spec.base_scene, {**spec.overrides(), "onboard.cost_ms": onboard_costs[spec.tracker]})
         rec = ClosedLoop(cfg, RunOptions(tracker=spec.tracker, duration_s=spec.duration_s,
                                          tracker_process=tracker_process)).run()
         if rec.error == INTERRUPTED:
@@ -509,9 +518,14 @@ def _run(sweep: Sweep, out: Path, workers: int, ray_address: str | None, progres
     if progress:
         progress(done, failed, len(specs) - done - failed)
     tracker_process = choose_tracking(tracking, 1 if ray_address else workers, bool(ray_address))
+    calibration = None
     try:
+        calibration = _calibrate(sweep, out, pending, stop)
+        costs = calibration["cost_ms"] if calibration else None
+        if stop.requested:
+            pending = []
         if ray_address:
-            _run_ray(ray_address, pending, finish, stop, tracker_process, reuse_builds)
+            _run_ray(ray_address, pending, finish, stop, tracker_process, reuse_builds, costs)
         elif workers <= 1:
             from sim.world.model import cache_static_builds
 
@@ -522,7 +536,7 @@ def _run(sweep: Sweep, out: Path, workers: int, ray_address: str | None, progres
                         break
                     stop.interruptible = True
                     try:
-                        rec = execute(spec, tracker_process=tracker_process)
+                        rec = execute(spec, tracker_process=tracker_process, onboard_costs=costs)
                     except KeyboardInterrupt:
                         break
                     finally:
@@ -532,7 +546,8 @@ def _run(sweep: Sweep, out: Path, workers: int, ray_address: str | None, progres
                 cache_static_builds(previous)
         else:
             pool = WorkerPool(workers, f"{__name__}:execute", {"tracker_process": tracker_process,
-                                                                "reuse_builds": reuse_builds})
+                                                                "reuse_builds": reuse_builds,
+                                                                "onboard_costs": costs})
             pool.run(pending, on_result=lambda spec, rec: finish(rec),
                      on_death=lambda spec, why: finish(_died(spec, why)), stop=stop)
     finally:
@@ -547,14 +562,35 @@ def _run(sweep: Sweep, out: Path, workers: int, ray_address: str | None, progres
         end_code = code_provenance()
         if (end_code["commit"], end_code["clean"]) != (code["commit"], code["clean"]):
             session["code_at_end"] = end_code  # the tree changed while the sweep ran: its runs may mix versions
-        write_sweep_summary(sweep, ordered, out / "summary.json", session, len(specs))
+        write_sweep_summary(sweep, ordered, out / "summary.json", session, len(specs), calibration=calibration)
     return ordered
 
 
+def _calibrate(sweep: Sweep, out: Path, pending: list[RunSpec], stop: StopSignals) -> dict | None:
+    """The sweep's onboard cost model (:func:`sim.experiments.onboard_costs.sweep_costs`), measured before any run.
+
+    Nothing is calibrated when no run is pending (the stored costs are read
+    back for the summary). A signal during the calibration stops the sweep
+    before its first run.
+    """
+    from .onboard_costs import read_costs
+
+    if not pending:
+        return read_costs(out)
+    stop.interruptible = True
+    try:
+        return sweep_costs(sweep, out)
+    except KeyboardInterrupt:
+        return read_costs(out)
+    finally:
+        stop.interruptible = False
+
+
 def _run_ray(address: str, pending: list[RunSpec], finish, stop: StopSignals, tracker_process: bool,
-             reuse_builds: bool) -> None:
+             reuse_builds: bool, onboard_costs: dict | None = None) -> None:
     ray, remote, started = _ray_remote(address)
-    futures = {remote.remote(s, tracker_process=tracker_process, reuse_builds=reuse_builds): s for s in pending}
+    futures = {remote.remote(s, tracker_process=tracker_process, reuse_builds=reuse_builds,
+                             onboard_costs=onboard_costs): s for s in pending}
     remaining = list(futures)
     try:
         while remaining and not stop.requested:
@@ -581,7 +617,8 @@ def _runs_per_minute(runs: int, wall_s: float) -> float | None:
     return 60.0 * runs / wall_s if runs and wall_s > 0 else None
 
 
-def write_sweep_summary(sweep: Sweep, records: list[dict], path: Path, session: dict, planned: int) -> dict:
+def write_sweep_summary(sweep: Sweep, records: list[dict], path: Path, session: dict, planned: int,
+                        calibration: dict | None = None) -> dict:
     """Write ``summary.json``: the sweep, the code, throughput per invocation and overall, the mean per-run split.
 
     Parameters
@@ -593,6 +630,10 @@ def write_sweep_summary(sweep: Sweep, records: list[dict], path: Path, session: 
         already done) are not appended.
     planned : int
         Runs the sweep defines.
+    calibration : dict, optional
+        The onboard cost model its runs flew (``OUT/calibration.json``,
+        :mod:`sim.experiments.onboard_costs`), recorded as ``onboard_calibration``
+        (absent when the sweep needs none).
 
     Returns
     -------
@@ -638,6 +679,8 @@ def write_sweep_summary(sweep: Sweep, records: list[dict], path: Path, session: 
             "commit": code.get("commit"), "clean": code.get("clean"), "commits": commits, "mixed_code": mixed,
             "runs_executed": runs, "wall_s": wall, "runs_per_minute": _runs_per_minute(runs, wall),
             "sessions": sessions, "per_run": per_run, "sweep": sweep.to_dict()}
+    if calibration is not None:
+        data["onboard_calibration"] = calibration
     _write_atomic(path, data)
     return data
 

@@ -29,7 +29,8 @@ def _history() -> "rrb.VisibleTimeRanges":
                              end=rrb.TimeRangeBoundary.cursor_relative(seconds=0.0))])
 
 
-def loop_blueprint(tracker_maps: bool = True, uav_start: np.ndarray | None = None) -> "rrb.Blueprint":
+def loop_blueprint(tracker_maps: bool = True, uav_start: np.ndarray | None = None,
+                   result_age: bool = False) -> "rrb.Blueprint":
     """Camera view (image and both boxes) with the tracker maps on the left; 3-D scene, plots and events on the right.
 
     The 2-D view's origin is the camera entity, so it shows the one logged
@@ -37,7 +38,8 @@ def loop_blueprint(tracker_maps: bool = True, uav_start: np.ndarray | None = Non
     The trails accumulate their segments through a per-entity visible time
     range (start of the run to the cursor). Given ``uav_start`` (m, world),
     the 3-D eye starts near the vehicle and follows it; otherwise it frames
-    the whole town.
+    the whole town. ``result_age`` adds the age of the result the flight
+    stack holds to the tracking plots (runs with onboard timing).
     """
     import rerun.blueprint as rrb
 
@@ -51,7 +53,8 @@ def loop_blueprint(tracker_maps: bool = True, uav_start: np.ndarray | None = Non
 
     plots = rrb.Tabs(
         rrb.Grid(series(paths.CENTER_ERROR, "centre error (px)"), series(paths.IOU, "IoU"),
-                 series(paths.PSRM, "PSRM"), series(paths.H_K, "h_k"), name="tracking"),
+                 series(paths.PSRM, "PSRM"), series(paths.H_K, "h_k"),
+                 *([series(paths.RESULT_AGE, "result age (s)")] if result_age else []), name="tracking"),
         rrb.Vertical(series(paths.GIMBAL_ERROR, "gimbal error (deg)"), series(paths.GIMBAL_RATE, "gimbal rate (deg/s)"),
                      name="gimbal"),
         rrb.Vertical(series(paths.STANDOFF, "standoff error (m)"), series(paths.SPEED, "target speed (m/s)"),

@@ -164,7 +164,10 @@ class RerunLogger:
         self._sinks = sinks
         self._tracker_name = loop.options.tracker
         uav_start = loop.world.uav_position()
-        self._recording = open_recording("uavtrack", sinks, lambda: loop_blueprint(uav_start=uav_start),
+        # the tracker's computing time is modelled: frames it skipped show no box, and the result age is plotted
+        self._onboard = onboard = cfg.onboard.timing != "fixed"
+        self._recording = open_recording("uavtrack", sinks,
+                                         lambda: loop_blueprint(uav_start=uav_start, result_age=onboard),
                                          recording_id=f"{cfg.name}-{loop.options.tracker}-{cfg.seed}")
         self.rec = self._recording.rec
         self._failure: BaseException | None = None  # the error on_frame raised, not raised again by close
@@ -185,7 +188,8 @@ class RerunLogger:
             ("gimbal_rate", paths.GIMBAL_RATE, 2, _scalars),
             ("standoff", paths.STANDOFF, 1, _scalars),
             ("speed", paths.SPEED, 2, _scalars),
-            ("runtime", paths.RUNTIME, 3, _scalars))}
+            ("runtime", paths.RUNTIME, 3, _scalars),
+            ("result_age", paths.RESULT_AGE, 1, _scalars))}
         self._block_start = 0
         self._last_map_k = -(10**9)
         self._trail_prev: tuple[np.ndarray, np.ndarray] | None = None
@@ -221,7 +225,8 @@ class RerunLogger:
         for path, trail_color in zip(paths.TRAILS, (paths.UAV_COLOR, paths.TARGET_TRAIL_COLOR)):
             rec.log(path, rr.LineStrips3D.from_fields(colors=[trail_color], radii=[TRAIL_RADIUS_M]), static=True)
         for path, (names, colors) in paths.SERIES.items():
-            rec.log(path, rr.SeriesLines(names=names, colors=colors), static=True)
+            if path != paths.RESULT_AGE or self._onboard:
+                rec.log(path, rr.SeriesLines(names=names, colors=colors), static=True)
 
     # -------------------------------------------------------------- per frame
     def on_event(self, event: dict) -> None:
@@ -269,7 +274,7 @@ class RerunLogger:
         half = 0.5 * row.target_yaw
         r["target"].add(k, t, *row.target_pos, 0.0, 0.0, math.sin(half), math.cos(half))
         r["truth"].add(k, t, *row.truth_box)
-        if result is not None or row.lost:  # a frame the tracker skipped keeps the box it had
+        if result is not None or row.lost or self._onboard:  # the box is drawn on tracked frames only
             r["track"].add(k, t, *(row.track_box if result is not None and not row.lost else (math.nan,) * 4))
         if result is not None:
             if math.isfinite(row.score):
@@ -291,6 +296,8 @@ class RerunLogger:
         est = row.target_vel_est
         r["speed"].add(k, t, math.hypot(row.target_vel[0], row.target_vel[1]), math.hypot(est[0], est[1]))
         r["runtime"].add(k, t, 1e3 * row.render_s, 1e3 * row.track_s, 1e3 * row.control_s)
+        if self._onboard and math.isfinite(row.result_age_s):
+            r["result_age"].add(k, t, row.result_age_s)
         if k % self.opts.trail_every == 0:
             self._trail_segment(k, t, row.uav_pos, row.target_pos)
         if k + 1 - self._block_start >= self.opts.block_frames:

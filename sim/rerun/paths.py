@@ -53,6 +53,7 @@ CENTER_ERROR = "plots/tracking/center_error_px"
 IOU = "plots/tracking/iou"
 PSRM = "plots/tracking/psrm"
 H_K = "plots/tracking/h_k"
+RESULT_AGE = "plots/tracking/result_age_s"  # onboard timing compute/measured: age of the result the stack holds
 GIMBAL_ERROR = "plots/gimbal/error_deg"
 GIMBAL_RATE = "plots/gimbal/rate_dps"
 STANDOFF = "plots/chase/standoff_error_m"
@@ -108,6 +109,7 @@ SERIES: dict[str, tuple[list[str], list[Rgb]]] = {
     IOU: (["IoU"], [TRACK_COLOR]),
     PSRM: (["PSRM"], [PSRM_COLOR]),
     H_K: (["h_k"], [H_K_COLOR]),
+    RESULT_AGE: (["result age (s)"], [TRACK_COLOR]),
     GIMBAL_ERROR: (["pan error", "tilt error"], [PAN_COLOR, TILT_COLOR]),
     GIMBAL_RATE: (["pan rate", "tilt rate"], [PAN_COLOR, TILT_COLOR]),
     STANDOFF: (["standoff error (m)"], [UAV_COLOR]),

@@ -522,6 +522,7 @@ def _run(sweep: Sweep, out: Path, workers: int, ray_address: str | None, progres
     try:
         calibration = _calibrate(sweep, out, pending, stop)
         costs = calibration["cost_ms"] if calibration else None
+        onboard = {"onboard_costs": costs} if costs else {}  # execute's keyword, given only when there are costs
         if stop.requested:
             pending = []
         if ray_address:
@@ -536,7 +537,7 @@ def _run(sweep: Sweep, out: Path, workers: int, ray_address: str | None, progres
                         break
                     stop.interruptible = True
                     try:
-                        rec = execute(spec, tracker_process=tracker_process, onboard_costs=costs)
+                        rec = execute(spec, tracker_process=tracker_process, **onboard)
                     except KeyboardInterrupt:
                         break
                     finally:
@@ -546,8 +547,7 @@ def _run(sweep: Sweep, out: Path, workers: int, ray_address: str | None, progres
                 cache_static_builds(previous)
         else:
             pool = WorkerPool(workers, f"{__name__}:execute", {"tracker_process": tracker_process,
-                                                                "reuse_builds": reuse_builds,
-                                                                "onboard_costs": costs})
+                                                                "reuse_builds": reuse_builds, **onboard})
             pool.run(pending, on_result=lambda spec, rec: finish(rec),
                      on_death=lambda spec, why: finish(_died(spec, why)), stop=stop)
     finally:

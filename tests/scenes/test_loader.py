@@ -232,3 +232,28 @@ def test_deeply_nested_files_are_refused(tmp_path, text):
     with pytest.raises(SceneError, match=r"nest .*deep") as exc:
         load_scene(p)
     assert str(exc.value).startswith(f"{p}: ") and len(str(exc.value)) < 300
+
+
+@pytest.mark.parametrize("overrides,match", [
+    ({"onboard.cost_ms": -5.0}, r"onboard\.cost_ms: -5\.0 must be in \[0, 60000\] ms \(0 = calibrate"),
+    ({"onboard.timing": "realtime"}, r"onboard\.timing: 'realtime' is not one of 'fixed' \| 'compute' \| 'measured'"),
+    ({"onboard.speed_factor": 0.0}, r"onboard\.speed_factor: 0\.0 must be in \(0, 100\]"),
+    ({"onboard.speed_factor": 200.0}, r"onboard\.speed_factor: 200\.0 must be in \(0, 100\]"),
+    ({"onboard.transport_ms": -1.0}, r"onboard\.transport_ms: -1\.0 must be in \[0, 10000\] ms"),
+    ({"onboard.calibration_frames": 0}, r"onboard\.calibration_frames: 0 must be in \[1, 1000\] frames"),
+    ({"onboard.calibration_warmup": -1}, r"onboard\.calibration_warmup: -1 must be in \[0, 1000\] frames"),
+    ({"onboard.cost": 3.0}, r"onboard\.cost: unknown key \(known: timing, speed_factor, cost_ms"),
+])
+def test_bad_onboard_values_are_refused_in_one_line_naming_the_key(overrides, match):
+    with pytest.raises(SceneError, match=match) as exc:
+        load_scene(_CHASE, overrides)
+    assert str(exc.value).startswith(f"{_CHASE}: ") and "\n" not in str(exc.value)
+
+
+def test_the_onboard_section_defaults_to_fixed_timing_and_loads_from_a_file(tmp_path):
+    assert load_scene(_CHASE).onboard.timing == "fixed"
+    p = tmp_path / "s.toml"
+    p.write_text(Path(_CHASE).read_text() + '\n[onboard]\ntiming = "compute"\nspeed_factor = 8\ncost_ms = 4.5\n'
+                 'transport_ms = 10\n')
+    o = load_scene(p).onboard
+    assert (o.timing, o.speed_factor, o.cost_ms, o.transport_ms) == ("compute", 8.0, 4.5, 10.0)

@@ -1,0 +1,253 @@
+"""Onboard timing: the tracker's computing time decides which frames it sees and when its results land.
+
+The timeline model alone, then closed-loop runs and the env on tiny cameras:
+a 100 ms tracker at 30 Hz tracks every third frame and its results land
+100 ms late; ``fixed`` timing writes what it always did; a calibrated run
+replays bit for bit from its recorded cost; the CLI's ``--realtime`` is the
+measured timing.
+"""
+
+import csv
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from scenes.loader import load_scene
+from sim.loop.frame_row import CSV_COLUMNS
+from sim.loop.onboard import OnboardTimeline
+from sim.loop.runner import ClosedLoop, RunOptions, write_summary
+
+REPO = Path(__file__).resolve().parents[2]
+TINY = {"camera.width": 160, "camera.height": 120, "environment.texture_px": 256}
+WALL = ("render_ms", "truth_ms", "track_ms", "control_ms")  # wall-clock columns: they differ from run to run
+
+
+def _scene(**over):
+    return load_scene("chase_car", {**TINY, **over})
+
+
+def _timeline(**onboard) -> OnboardTimeline:
+    return OnboardTimeline(_scene(**{f"onboard.{k}": v for k, v in onboard.items()}))
+
+
+def _pattern(tl: OnboardTimeline, n: int, track_s=lambda k: 0.0):
+    """(frames taken, their arrival delays in control steps) over ``n`` frames at the scene's camera rate."""
+    taken, delays = [], []
+    for k in range(n):
+        t = k / 30
+        if tl.takes(t):
+            taken.append(k)
+            delays.append(tl.arrival_step(k, t, track_s(k)) - k * tl.ctrl_per_frame)
+    return taken, delays
+
+
+# ---------------------------------------------------------------- the model alone
+
+
+def test_a_100_ms_tracker_at_30_hz_takes_one_frame_in_three_and_lands_100_ms_late():
+    taken, delays = _pattern(_timeline(timing="compute", cost_ms=100.0), 90)
+    assert taken == list(range(0, 90, 3))  # frame 3 is exposed exactly as the tracker frees up: it is taken
+    assert set(delays) == {12}  # 12 control steps at 120 Hz = 100 ms
+
+
+def test_the_busy_time_is_cost_times_speed_factor_and_transport_only_delays_the_result():
+    taken, delays = _pattern(_timeline(timing="compute", cost_ms=27.5, speed_factor=4.0, transport_ms=20.0), 60)
+    assert taken == list(range(0, 60, 4))  # busy 110 ms: frames 1-3 are exposed meanwhile
+    assert set(delays) == {16}  # 130 ms rounded up to the next control step (8.33 ms): 16 steps = 133 ms
+    fast = _timeline(timing="compute", cost_ms=1.0)
+    taken, delays = _pattern(fast, 10)
+    assert taken == list(range(10)) and set(delays) == {1}  # 1 ms lands on the next control step
+
+
+def test_measured_timing_uses_each_frames_wall_time_and_is_not_reproducible():
+    tl = _timeline(timing="measured", speed_factor=2.0, cost_ms=999.0)  # the cost is not used
+    taken, delays = _pattern(tl, 12, track_s=lambda k: 0.030 if k == 0 else 0.010)
+    assert taken == [0, 2, 3, 4, 5, 6, 7, 8, 9, 10, 11]  # 60 ms on frame 0 (skips frame 1), then 20 ms
+    assert delays == [8] + [3] * 10 and not tl.reproducible
+    assert tl.describe()["cost_ms"] is None
+
+
+def test_fixed_timing_takes_every_frame_with_the_scene_latency():
+    tl = OnboardTimeline(_scene(latency_frames=2.0))
+    taken, delays = _pattern(tl, 10)
+    assert not tl.active and taken == list(range(10)) and set(delays) == {8}
+
+
+def test_the_result_age_is_that_of_the_newest_result_arrived_by_the_exposure():
+    tl = _timeline(timing="compute", cost_ms=100.0)
+    ages = []
+    for k in range(10):
+        t = k / 30
+        if tl.takes(t):
+            tl.arrival_step(k, t, 0.0)
+        ages.append(tl.result_age(k, t))
+    assert all(math.isnan(a) for a in ages[:3])  # frame 0's result lands at frame 3's exposure
+    assert ages[3:] == pytest.approx([0.1, 0.1 + 1 / 30, 0.1 + 2 / 30] * 2 + [0.1], abs=1e-12)
+
+
+# ---------------------------------------------------------------- closed-loop runs
+
+
+def _run(tmp_path, name, cfg, tracker="oracle", duration=1.0, spy=None):
+    out = tmp_path / name
+    loop = ClosedLoop(cfg, RunOptions(tracker=tracker, duration_s=duration), frames_csv=out / "frames.csv")
+    if spy is not None:
+        real = loop.stack.observe
+
+        def observe(m):
+            spy.append(m)
+            return real(m)
+
+        loop.stack.observe = observe
+    rec = loop.run()
+    assert rec.error is None
+    summary = write_summary(rec, out)
+    with open(out / "frames.csv") as fh:
+        rows = list(csv.reader(fh))
+    return summary, rows
+
+
+def _simulated(rows):
+    """frames.csv without its wall-clock columns."""
+    keep = [i for i, c in enumerate(rows[0]) if c not in WALL]
+    return [[r[i] for i in keep] for r in rows]
+
+
+def _keys(d: dict, prefix=""):
+    out = set()
+    for k, v in d.items():
+        out.add(prefix + k)
+        if isinstance(v, dict) and k not in ("versions", "overrides"):
+            out |= _keys(v, prefix + k + ".")
+    return out
+
+
+@pytest.mark.rendering
+def test_a_100_ms_tracker_in_the_loop_tracks_every_third_frame_and_its_results_land_100_ms_late(tmp_path):
+    got = []
+    summary, rows = _run(tmp_path, "c", _scene(**{"onboard.timing": "compute", "onboard.cost_ms": 100.0}), spy=got)
+    head = rows[0]
+    assert tuple(head) == CSV_COLUMNS + ("result_age_s",)
+    col = {c: i for i, c in enumerate(head)}
+    tracked = [int(r[col["tracked"]]) for r in rows[1:]]
+    assert tracked == [int(k % 3 == 0) for k in range(30)]
+    assert all(r[col["track_x"]] == "nan" for r in rows[1:] if r[col["tracked"]] == "0")
+    assert [m.frame_time for m in got] == pytest.approx([k / 30 for k in range(0, 27, 3)], abs=1e-12)  # frame 27's
+    # result would land at t = 1.0 s, after the last frame
+    assert [m.available_time - m.frame_time for m in got] == pytest.approx([0.1] * len(got), abs=1e-12)
+    ages = [float(r[col["result_age_s"]]) for r in rows[1:]]
+    assert all(math.isnan(a) for a in ages[:3]) and ages[3:6] == pytest.approx([0.1, 0.1 + 1 / 30, 0.1 + 2 / 30],
+                                                                             abs=1e-6)
+    ob = summary["onboard"]
+    assert ob == {"timing": "compute", "cost_ms": 100.0, "calibrated": False, "speed_factor": 1.0,
+                  "transport_ms": 0.0, "reproducible": True, "frames_tracked": 10, "frames_skipped": 20,
+                  "median_result_age_s": pytest.approx(0.1 + 1 / 30, abs=1e-9)}
+    assert summary["deterministic"] is True
+    assert summary["tracking"]["scored_frames"] <= 10  # only the frames the tracker saw are scored
+
+
+@pytest.mark.rendering
+def test_fixed_timing_writes_the_same_frames_and_summary_as_a_scene_without_the_section(tmp_path):
+    # pipelined in a tracker process (the default path), a real tracker, one frame of latency
+    absent, rows_absent = _run(tmp_path, "absent", _scene(), tracker="srdcf")
+    fixed, rows_fixed = _run(tmp_path, "fixed", _scene(**{"onboard.timing": "fixed", "onboard.speed_factor": 8.0,
+                                                            "onboard.cost_ms": 50.0}), tracker="srdcf")
+    assert tuple(rows_absent[0]) == tuple(rows_fixed[0]) == CSV_COLUMNS  # no result_age_s column
+    assert CSV_COLUMNS[-1] == "control_ms" and "result_age_s" not in CSV_COLUMNS
+    assert _simulated(rows_absent) == _simulated(rows_fixed) and len(rows_fixed) == 31
+    assert "onboard" not in fixed and _keys(absent) == _keys(fixed)
+    for section in ("tracking", "closed_loop", "effort", "disturbances"):
+        assert absent[section] == fixed[section]
+    assert [int(r[CSV_COLUMNS.index("tracked")]) for r in rows_fixed[1:]] == [1] * 30
+
+
+@pytest.mark.rendering
+def test_a_calibrated_run_replays_bit_for_bit_from_its_recorded_cost(tmp_path):
+    # srdcf costs a few ms a frame here: 40 times slower, it skips frames
+    over = {"onboard.timing": "compute", "onboard.speed_factor": 40.0, "onboard.calibration_frames": 5,
+            "onboard.calibration_warmup": 1}
+    first, rows_first = _run(tmp_path, "calibrated", _scene(**over), tracker="srdcf")
+    ob = first["onboard"]
+    assert ob["calibrated"] is True and 0 < ob["cost_ms"] < 1000 and ob["reproducible"] is True
+    assert ob["frames_tracked"] + ob["frames_skipped"] == 30
+    again, rows_again = _run(tmp_path, "replay", _scene(**over, **{"onboard.cost_ms": ob["cost_ms"]}), tracker="srdcf")
+    assert again["onboard"] == {**ob, "calibrated": False}
+    assert _simulated(rows_again) == _simulated(rows_first)
+    # the replay flies exactly the frames the model picks for that cost
+    col = rows_first[0].index("tracked")
+    taken, _ = _pattern(OnboardTimeline(_scene(**over), cost_ms=ob["cost_ms"]), 30)
+    assert [k for k, r in enumerate(rows_again[1:]) if r[col] == "1"] == taken and len(taken) < 30
+
+
+@pytest.mark.rendering
+def test_the_rerun_log_of_a_compute_run_draws_the_box_on_tracked_frames_only_and_plots_the_result_age(tmp_path):
+    from sim.rerun import paths
+    from sim.rerun.loop_logger import RerunLogger, RerunSinks
+
+    from .test_rerun_log import read_column, read_rrd
+
+    cfg = _scene(**{"onboard.timing": "compute", "onboard.cost_ms": 100.0})
+    loop = ClosedLoop(cfg, RunOptions(tracker="oracle", duration_s=0.5))
+    rrd = tmp_path / "run.rrd"
+    loop.observer = RerunLogger(loop, RerunSinks(rrd_path=rrd))
+    assert loop.run().error is None
+    frames, statics, _ = read_rrd(rrd)
+    track = f"/{paths.TRACK_BOX}"
+    assert frames[track] == list(range(15))  # every frame logs the box: an empty one where the tracker skipped
+    sizes = read_column(rrd, track, "half_sizes")
+    drawn = [k for k, v in sorted(sizes.items()) if v and np.all(np.isfinite(np.asarray(v[0], float)))]
+    assert drawn == [0, 3, 6, 9, 12]
+    assert paths.RESULT_AGE.startswith("plots/") and frames[f"/{paths.RESULT_AGE}"] == list(range(3, 15))
+    ages = read_column(rrd, f"/{paths.RESULT_AGE}", "scalars")
+    assert ages[3][0] == pytest.approx(0.1, abs=1e-9) and f"/{paths.RESULT_AGE}" in statics
+
+
+# ---------------------------------------------------------------- the env
+
+
+@pytest.mark.rendering
+def test_the_env_sees_only_the_frames_the_tracker_took_and_the_newest_result_arrived():
+    from sim.envs import ActiveTrackingEnv
+
+    env = ActiveTrackingEnv("chase_car", {**TINY, "onboard.timing": "compute", "onboard.cost_ms": 100.0},
+                            obs_size=(32, 24), tracker="oracle")
+    try:
+        obs, info = env.reset(seed=3)
+        tracked, ages, boxes = [info["tracked"]], [info["result_age_s"]], [obs["track"].copy()]
+        for _ in range(9):
+            obs, _, _, _, info = env.step(np.zeros(6, np.float32))
+            tracked.append(info["tracked"])
+            ages.append(info["result_age_s"])
+            boxes.append(obs["track"].copy())
+    finally:
+        env.close()
+    assert tracked == [k % 3 == 0 for k in range(10)]
+    assert ages[:3] == [None, None, None] and ages[3] == pytest.approx(0.1, abs=1e-9)
+    assert all(not b.any() for b in boxes[:3]) and all(b.any() for b in boxes[3:])  # nothing before 100 ms
+    assert np.array_equal(boxes[3], boxes[4]) and np.array_equal(boxes[4], boxes[5])  # frame 0's, held
+    assert env.onboard_cost_ms == 100.0
+
+
+# ---------------------------------------------------------------- the CLI
+
+
+@pytest.mark.rendering
+def test_realtime_on_the_command_line_is_the_measured_timing(tmp_path):
+    out = tmp_path / "rt"
+    res = subprocess.run([sys.executable, "-m", "sim.cli", "run", "chase_car", "--tracker", "oracle", "--duration",
+                          "0.5", "--set", "camera.width=160", "--set", "camera.height=120", "--set",
+                          "environment.texture_px=256", "--realtime", "--onboard-speed", "2", "--no-rrd", "--quiet",
+                          "--out", str(out)], capture_output=True, text=True, timeout=600, cwd=REPO)
+    assert res.returncode == 0, res.stderr
+    s = json.loads((out / "summary.json").read_text())
+    assert s["deterministic"] is False
+    assert {k: s["onboard"][k] for k in ("timing", "speed_factor", "reproducible", "cost_ms")} == {
+        "timing": "measured", "speed_factor": 2.0, "reproducible": False, "cost_ms": None}
+    assert "onboard      measured" in res.stdout
+    with open(out / "frames.csv") as fh:
+        assert next(csv.reader(fh))[-1] == "result_age_s"

@@ -251,3 +251,129 @@ def test_realtime_on_the_command_line_is_the_measured_timing(tmp_path):
     assert "onboard      measured" in res.stdout
     with open(out / "frames.csv") as fh:
         assert next(csv.reader(fh))[-1] == "result_age_s"
+
+
+# ---------------------------------------------------------------- sweeps
+
+
+ONBOARD_SWEEP = """
+name = "onb"
+base_scene = "chase_car"
+trackers = ["oracle", "srdcf"]
+seeds = [1, 2]
+duration_s = 0.5
+[grid]
+"camera.width" = [160]
+"camera.height" = [120]
+"onboard.timing" = ["compute"]
+"onboard.speed_factor" = [1.0, 4.0]
+"""
+
+
+@pytest.fixture
+def fake_sweep(monkeypatch):
+    """The sweep's calibrations and runs, recorded instead of flown."""
+    import sim.experiments.sweep as sweep_module
+    import sim.loop.calibration as calibration
+
+    calls = {"calibrate": [], "execute": []}
+
+    def calibrate(cfg, tracker, cn_table="auto"):
+        calls["calibrate"].append((tracker, cfg.seed, cfg.onboard.speed_factor))
+        return {"oracle": 0.25, "srdcf": 7.5}[tracker]
+
+    def execute(spec, tracker_process=True, reuse_builds=True, onboard_costs=None):
+        from sim.experiments import stats
+
+        calls["execute"].append((spec, dict(onboard_costs or {})))
+        rec = {"run_id": spec.run_id, "base_scene": spec.base_scene, "params": dict(spec.params),
+               "tracker": spec.tracker, "seed": spec.seed, "duration_s": spec.duration_s, "ok": True, "error": None,
+               "summary": {"frames": 15, "frames_planned": 15,
+                           "tracking": {"auc": 0.5, "precision": 0.5, "scored_frames": 15},
+                           "closed_loop": {"in_frame_ratio": 1.0, "time_to_first_loss_s": None, "track_losses": 0},
+                           "disturbances": {"hidden_fraction": 0.0, "min_visible_in_view": 1.0},
+                           "runtime": {"sim_seconds": 0.5}},
+               "timing": {"wall_seconds": 1.0}}
+        rec["outcome"] = stats.outcome(rec)
+        return rec
+
+    monkeypatch.setattr(calibration, "calibrate_cost_ms", calibrate)
+    monkeypatch.setattr(sweep_module, "execute", execute)
+    return calls
+
+
+def test_a_sweep_calibrates_each_tracker_once_and_a_resumed_one_reuses_its_costs(tmp_path, fake_sweep):
+    from sim.experiments.report import write_report
+    from sim.experiments.sweep import load_sweep, load_records, run_sweep
+
+    p = tmp_path / "onb.toml"
+    p.write_text(ONBOARD_SWEEP)
+    sw = load_sweep(p)
+    out = tmp_path / "out"
+    run_sweep(sw, out, check=False)
+    # once per tracker, on the first cell (speed factor 1) and the first seed, before any run
+    assert fake_sweep["calibrate"] == [("oracle", 1, 1.0), ("srdcf", 1, 1.0)]
+    costs = {"oracle": 0.25, "srdcf": 7.5}
+    assert len(fake_sweep["execute"]) == 8 and all(c == costs for _, c in fake_sweep["execute"])
+    assert all("onboard.cost_ms" not in dict(spec.params) for spec, _ in fake_sweep["execute"])  # not in the run id
+    stored = json.loads((out / "calibration.json").read_text())
+    assert stored["cost_ms"] == costs and stored["seed"] == 1 and stored["scene"] == "chase_car"
+    assert stored["params"]["onboard.speed_factor"] == 1.0
+    assert json.loads((out / "summary.json").read_text())["onboard_calibration"] == stored
+    # resumed: a lost run is flown again with the stored costs, nothing is calibrated again
+    (out / "runs" / f"{sw.runs()[5].run_id}.json").unlink()
+    fake_sweep["calibrate"].clear()
+    fake_sweep["execute"].clear()
+    run_sweep(sw, out, check=False)
+    assert fake_sweep["calibrate"] == [] and [(s.run_id, c) for s, c in fake_sweep["execute"]] == [
+        (sw.runs()[5].run_id, costs)]
+    # extended by a seed: the same cost model
+    run_sweep(sw.with_seeds(3), out, check=False)
+    assert fake_sweep["calibrate"] == [] and all(c == costs for _, c in fake_sweep["execute"])
+    assert json.loads((out / "calibration.json").read_text()) == stored
+    records, _ = load_records(sw, out)
+    report = write_report(sw, records, out).read_text()
+    assert "**Onboard cost**" in report and "`srdcf` 7.500 ms (133 fps)" in report and "`oracle` 0.250 ms" in report
+
+
+def test_a_sweep_without_compute_timing_calibrates_nothing_and_writes_no_calibration(tmp_path, fake_sweep):
+    from sim.experiments.sweep import load_sweep, run_sweep
+
+    p = tmp_path / "fixed.toml"
+    p.write_text(ONBOARD_SWEEP.replace('"onboard.timing" = ["compute"]', '"onboard.timing" = ["fixed"]'))
+    out = tmp_path / "out"
+    run_sweep(load_sweep(p), out, check=False)
+    assert fake_sweep["calibrate"] == [] and all(c == {} for _, c in fake_sweep["execute"])
+    assert not (out / "calibration.json").exists()
+    assert "onboard_calibration" not in json.loads((out / "summary.json").read_text())
+
+
+@pytest.mark.rendering
+def test_a_sweep_run_flies_the_cost_it_is_given_outside_its_run_id(tmp_path):
+    from sim.experiments.sweep import execute, load_sweep
+
+    p = tmp_path / "onb.toml"
+    p.write_text(ONBOARD_SWEEP)
+    spec = load_sweep(p).runs()[0]
+    rec = execute(spec, tracker_process=False, onboard_costs={spec.tracker: 100.0})
+    assert rec["outcome"] == "completed", rec.get("error")
+    ob = rec["summary"]["onboard"]
+    assert (ob["cost_ms"], ob["calibrated"], ob["frames_tracked"]) == (100.0, False, 5)
+    assert rec["run_id"] == spec.run_id and "onboard.cost_ms" not in rec["params"]
+
+
+def test_the_onboard_study_flies_the_five_trackers_at_four_speeds_on_fast_motion_with_20_seeds():
+    import tomllib
+
+    from sim.experiments.sweep import load_sweep
+    from tracker.registry import TRACKER_NAMES
+
+    path = REPO / "scenes" / "sweeps" / "onboard.toml"
+    data = tomllib.loads(path.read_text())
+    assert data["base_scene"] == "fast_motion" and data["baseline"] == "srdcf"
+    assert data["trackers"] == ["cpcf", "cpcf_paper", "srdcf", "nanotrack", "mil"]
+    assert data["grid"] == {"onboard.timing": ["compute"], "onboard.speed_factor": [1.0, 4.0, 8.0, 16.0]}
+    assert data["seeds"] == list(range(1, 21)) and data["contrasts"] == [["cpcf_paper", "cpcf"], ["nanotrack", "cpcf"]]
+    if "nanotrack" in TRACKER_NAMES:
+        sw = load_sweep(path)
+        assert len(sw.runs()) == 5 * 4 * 20 and sw.swept == ("onboard.speed_factor", "onboard.timing")

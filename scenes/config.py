@@ -175,11 +175,9 @@ class OnboardConfig:
     frame's measured wall time instead (not reproducible).
     """
 
-    timing: Literal["fixed", "compute", "measured"] = "fixed"
+    timing: Literal["fixed", "compute", "measured"] = "fixed"  # what decides which frames are tracked, and when
     speed_factor: float = 1.0  # how many times slower the onboard computer is than this machine; range (0, 100]
-    # the tracker's per-frame cost on this machine, ms (compute timing); 0 = calibrate before the flight;
-    # 0 or (0, 60000]
-    cost_ms: float = 0.0
+    cost_ms: float = 0.0  # tracker cost per frame on this machine, ms; 0 = calibrate before the flight; [0, 60000]
     calibration_frames: int = 30  # frames timed by the calibration (their median is the cost); range [1, 1000]
     calibration_warmup: int = 5  # frames tracked before the timed ones (caches, JIT); range [0, 1000]
     transport_ms: float = 0.0  # link delay from the end of the compute to the flight stack, ms; range [0, 10000]

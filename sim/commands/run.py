@@ -215,8 +215,8 @@ def _fly_observed(args, cfg, out: Path, loop, rrd: Path | None, connect: str | N
     if ob is not None:
         cost = "measured" if ob["cost_ms"] is None else f"{ob['cost_ms']:.3f} ms"
         age = fmt(ob["median_result_age_s"], ".3f")
-        print(f"  onboard      {ob['timing']}: cost {cost} x{ob['speed_factor']:g}"
-              f"{' (calibrated; replay with --set onboard.cost_ms=' + repr(ob['cost_ms']) + ')' if ob['calibrated'] else ''}"
+        replay = f" (calibrated; replay with --set onboard.cost_ms={ob['cost_ms']!r})" if ob["calibrated"] else ""
+        print(f"  onboard      {ob['timing']}: cost {cost} x{ob['speed_factor']:g}{replay}"
               f", tracked {ob['frames_tracked']}/{ob['frames_tracked'] + ob['frames_skipped']} frames, "
               f"median result age {age} s")
     if record.error:

@@ -6,6 +6,17 @@ import signal
 import threading
 from typing import Any
 
+_ARMED: list["StopSignals"] = []  # the handlers installed in this process, innermost last
+
+
+def stop_requested() -> bool:
+    """Whether a signal has asked this process to stop (any armed :class:`StopSignals` caught one).
+
+    A wait that no frame boundary ends (a tracker process that does not
+    answer) polls this, so a stop is honoured there too.
+    """
+    return any(s.signum is not None for s in _ARMED)
+
 
 class StopSignals:
     """SIGINT and SIGTERM request a stop instead of killing the process.
@@ -40,6 +51,7 @@ class StopSignals:
         if threading.current_thread() is threading.main_thread():
             for sig in (signal.SIGINT, signal.SIGTERM):
                 self._previous[sig] = signal.signal(sig, self._handle)
+            _ARMED.append(self)
         return self
 
     def __exit__(self, *exc) -> None:
@@ -50,6 +62,8 @@ class StopSignals:
         for sig, handler in self._previous.items():
             signal.signal(sig, handler)
         self._previous.clear()
+        if self in _ARMED:
+            _ARMED.remove(self)
 
     def _handle(self, signum, frame) -> None:
         if self.signum is not None:

@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
+import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from .errors import MalformedResult
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -50,3 +54,46 @@ class TrackResult:
     h_k: float | None = None
     scale: float = 1.0
     confidence: float = float("nan")
+
+
+def _describe(value) -> str:
+    text = repr(value)
+    return f"{type(value).__name__} {text[:60]}{'...' if len(text) > 60 else ''}"
+
+
+def checked_result(result, method: str) -> TrackResult:
+    """``result`` as returned by a tracker's ``method``, refused unless it is a usable :class:`TrackResult`.
+
+    A usable result is a ``TrackResult`` whose ``box`` is 4 numbers (NaN for
+    "no box"; a degenerate or infinite box is accepted here and scored as a
+    failed frame) and whose ``score`` is a number. The box comes back as a
+    tuple of Python floats and the score as a float.
+
+    Raises
+    ------
+    MalformedResult
+        One line naming the method and what it returned.
+    """
+    if not isinstance(result, TrackResult):
+        raise MalformedResult(f"{method} returned {_describe(result)}, not a TrackResult")
+    box, score = result.box, result.score
+    if isinstance(box, (str, bytes)) or isinstance(score, (str, bytes)):
+        what = box if isinstance(box, (str, bytes)) else score
+        raise MalformedResult(f"{method} returned a TrackResult holding the string {what!r:.40}, not numbers")
+    try:
+        floats = tuple(float(v) for v in np.asarray(box, dtype=float).reshape(-1))
+        value = float(score)
+    except (TypeError, ValueError):
+        raise MalformedResult(f"{method} returned a TrackResult with box {_describe(box)} and score "
+                              f"{_describe(score)}: not 4 numbers and a number") from None
+    if len(floats) != 4:
+        raise MalformedResult(f"{method} returned a box of {len(floats)} numbers, not 4 (x, y, w, h)")
+    if floats == box and type(box) is tuple and all(type(v) is float for v in box) and type(score) is float:
+        return result
+    return dataclasses.replace(result, box=floats, score=value)
+
+
+def box_is_valid(box) -> bool:
+    """Whether ``box`` (x, y, w, h) is 4 finite numbers with a positive width and height (a frame scored as found)."""
+    x, y, w, h = (float(v) for v in box)
+    return all(math.isfinite(v) for v in (x, y, w, h)) and w > 0 and h > 0

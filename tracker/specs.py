@@ -138,6 +138,49 @@ def _from_module(spec: str, module_name: str, attr: str) -> TrackerSource:
     return TrackerSource(spec=spec, kind="module", origin=spec, factory=_callable_or_fail(spec, obj, spec))
 
 
+ISOLATED_KINDS = ("entry point", "module")  # a user's code: it runs in a process of its own (sim.loop.tracker_process)
+
+
+def is_isolated(source: TrackerSource) -> bool:
+    """Whether ``source`` is a user's tracker (an entry point or a module spec), which never runs in the loop's process."""
+    return source.kind in ISOLATED_KINDS
+
+
+def classify(spec: str, *, allow_oracle: bool = False) -> TrackerSource:
+    """What kind of tracker ``spec`` names, without importing or running any of a plugin's code.
+
+    A user's tracker (:data:`ISOLATED_KINDS`) must not run code in the process
+    that holds the ground truth, not even at import, so the loop, the sweep
+    and the benchmark name it with this and leave :func:`resolve` and
+    :func:`build` to the tracker's own process. An entry point is looked up
+    in the installed packages' metadata only (not loaded); a module spec is
+    checked for its form only. The returned source has no ``factory``.
+
+    Raises
+    ------
+    TrackerSpecError
+        What :func:`resolve` raises for a spec that names nothing (an unknown
+        name, a malformed module spec, an entry point two packages register);
+        an import or build failure shows only where the tracker is built.
+    """
+    if not isinstance(spec, str) or not spec.strip():
+        raise TrackerSpecError(f"tracker spec must be a non-empty string, got {spec!r}")
+    if spec == ORACLE or spec in registry.TRACKER_NAMES:
+        return resolve(spec, allow_oracle=allow_oracle)  # imports nothing of a user's
+    if ":" in spec:
+        if _MODULE_SPEC.fullmatch(spec) is None:
+            raise _fail(spec, "not of the form package.module:attr (e.g. my_trackers.ncc:make_tracker)")
+        return TrackerSource(spec=spec, kind="module", origin=spec)
+    eps = entry_points().get(spec)
+    if eps:
+        if len(eps) > 1:
+            raise _fail(spec, f"registered by {len(eps)} packages under {ENTRY_POINT_GROUP} "
+                              f"({'; '.join(f'{_dist_of(e)}: {e.value}' for e in eps)}); name it as module:attr "
+                              "instead")
+        return TrackerSource(spec=spec, kind="entry point", origin=f"{_dist_of(eps[0])}: {eps[0].value}")
+    return resolve(spec)  # raises the unknown-tracker line
+
+
 def resolve(spec: str, *, allow_oracle: bool = False) -> TrackerSource:
     """Find what ``spec`` names, importing a plugin's module but building nothing.
 
@@ -207,6 +250,8 @@ def build(spec: str | TrackerSource, *, params=None, cn_table="auto"):
         absent NanoTrack weights), as :func:`tracker.registry.create_tracker`.
     """
     source = spec if isinstance(spec, TrackerSource) else resolve(spec)
+    if source.factory is None and is_isolated(source):  # named by classify(): import it now
+        source = resolve(source.spec)
     if source.kind == "oracle":
         resolve(source.spec)  # raises the oracle's refusal
     if source.kind == "built-in":

@@ -60,3 +60,32 @@ def add_image_codec_option(parser: argparse.ArgumentParser) -> None:
     from sim.rerun.video import IMAGE_CODECS
 
     parser.add_argument("--image-codec", choices=IMAGE_CODECS, default="av1", help=CODEC_HELP)
+
+
+def _seconds(value: str) -> float:
+    try:
+        number = float(value)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds, got {value!r}") from None
+    if not (math.isfinite(number) and number > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive number of seconds, got {value}")
+    return number
+
+
+def add_tracker_timeout_options(parser: argparse.ArgumentParser) -> None:
+    """``--init-timeout`` and ``--update-timeout``: how long a tracker process may take per call."""
+    from sim.loop.tracker_process import TrackerProcessConfig
+
+    default = TrackerProcessConfig()
+    parser.add_argument("--init-timeout", type=_seconds, default=default.init_timeout_s, metavar="S",
+                        help=f"seconds a tracker process may take to initialize (default {default.init_timeout_s:g}); "
+                             "longer ends the run as tracker_failed")
+    parser.add_argument("--update-timeout", type=_seconds, default=default.update_timeout_s, metavar="S",
+                        help=f"seconds a tracker process may take per update (default {default.update_timeout_s:g})")
+
+
+def tracker_config_of(args: argparse.Namespace):
+    """The :class:`sim.loop.tracker_process.TrackerProcessConfig` that ``--init-timeout``/``--update-timeout`` ask for."""
+    from sim.loop.tracker_process import TrackerProcessConfig
+
+    return TrackerProcessConfig(init_timeout_s=args.init_timeout, update_timeout_s=args.update_timeout)

@@ -27,16 +27,31 @@ def register(subparsers) -> None:
     add_image_codec_option(bench)
 
 
+def open_tracker(source, cn_table):
+    """A tracker for the benchmark: a built-in in this process, a user's in a process of its own.
+
+    The annotations are in this process's memory; a user's tracker
+    (:func:`tracker.specs.is_isolated`) sees only the frames and the first box
+    (:class:`sim.loop.tracker_process.ProcessTracker`).
+    """
+    from sim.loop.tracker_process import ProcessTracker
+    from tracker.specs import build, is_isolated
+
+    if is_isolated(source):
+        return ProcessTracker(source.spec, cn_table=cn_table)
+    return build(source, cn_table=cn_table)
+
+
 def run(args: argparse.Namespace) -> int:
+    from sim.loop.tracker_process import check_spec
     from tracker.benchmark.dataset import load_dataset
     from tracker.benchmark.runner import run_benchmark
-    from tracker.specs import resolve
 
     data = args.data or os.environ.get(UAV123_ENV)
     if not data:
         raise CLIError(f"no data folder: pass --data DIR or set {UAV123_ENV}")
     for spec in args.trackers:
-        resolve(spec)  # an unknown name or a plugin that fails to import: one line, before any data is read
+        check_spec(spec)  # an unknown name or a plugin that fails to import: one line, before any data is read
     sequences = load_dataset(data, args.sequences)
     out = Path(args.out)
     writable_folder(out, "--out folder")
@@ -52,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
 
         observer = BenchLogger(RerunSinks(rrd_path=Path(args.rrd)), args.trackers, VideoOptions(codec=args.image_codec))
     metrics = run_benchmark(sequences, args.trackers, out, cn_table=cn, show_progress=not args.quiet,
-                            title=Path(data).resolve().name, observer=observer)
+                            title=Path(data).resolve().name, observer=observer, open_tracker=open_tracker)
     print(f"\nmean over {len(sequences)} sequences (written to {out}):")
     for name, m in metrics.items():
         mean = m["mean"]

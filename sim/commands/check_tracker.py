@@ -20,6 +20,12 @@ The checks, in order:
   there;
 - **speed**: the median time of an ``update``, as frames per second.
 
+A user's tracker (an entry point or a module spec) runs every pass in a
+process of its own (:class:`sim.loop.tracker_process.ProcessTracker`), as
+the loop runs it, with its time-outs (``--init-timeout``,
+``--update-timeout``): a call that dies, raises ``SystemExit`` or hangs fails
+the check by name. A built-in runs in this process and is trusted not to hang.
+
 Failures are named; the command exits 1 when any check fails (2 when the
 spec names nothing buildable, as everywhere else).
 """
@@ -36,7 +42,8 @@ import numpy as np
 
 from tracker.benchmark.metrics import overlaps
 from tracker.result import TrackResult
-from tracker.specs import TrackerSource, build, resolve
+from sim.commands.arguments import add_tracker_timeout_options, tracker_config_of
+from tracker.specs import TrackerSource, build, is_isolated
 
 NAME = "check-tracker"
 
@@ -64,10 +71,12 @@ def register(subparsers) -> None:
     check.add_argument("spec", help="built-in name, installed plugin name or package.module:attr")
     check.add_argument("--no-spawn", action="store_true", help="skip building it in a spawned process")
     check.add_argument("--cn-table", help="Color Names .npy for CPCF-family trackers")
+    add_tracker_timeout_options(check)
 
 
 def run(args: argparse.Namespace) -> int:
-    source, checks = check_tracker(args.spec, spawn=not args.no_spawn, cn_table=args.cn_table or "auto")
+    source, checks = check_tracker(args.spec, spawn=not args.no_spawn, cn_table=args.cn_table or "auto",
+                                   config=tracker_config_of(args))
     print(report(source, checks))
     return 1 if any(c.status == "FAIL" for c in checks) else 0
 
@@ -87,6 +96,7 @@ class _Pass:
 
     boxes: np.ndarray  # (N, 4), x, y, w, h, 1-based px; NaN where no valid box
     scores: np.ndarray  # (N,)
+    confidences: np.ndarray  # (N,) the flight stack's reading of each score, 0-1 (NaN: no result)
     update_s: list[float] = field(default_factory=list)  # compute time of each update, s
     error: str | None = None  # why the pass stopped early
     malformed: str | None = None  # the first result that is not a TrackResult with a 4-number box
@@ -135,7 +145,8 @@ def _as_box(result) -> tuple[float, float, float, float] | None:
 
 def _track(tracker, frames: list[np.ndarray], init_box) -> _Pass:
     n = len(frames)
-    run = _Pass(boxes=np.full((n, 4), np.nan), scores=np.full(n, np.nan))
+    run = _Pass(boxes=np.full((n, 4), np.nan), scores=np.full(n, np.nan), confidences=np.full(n, np.nan))
+    remote = _is_remote(tracker)
     for k, frame in enumerate(frames):
         try:
             t0 = time.perf_counter()
@@ -153,7 +164,22 @@ def _track(tracker, frames: list[np.ndarray], init_box) -> _Pass:
             continue
         run.boxes[k] = box
         run.scores[k] = float(result.score)
+        try:  # a tracker process maps the score where the tracker lives, as the loop's seam does
+            run.confidences[k] = result.confidence if remote else confidence_of(tracker, float(result.score))
+        except Exception as exc:  # noqa: BLE001 - reported by the confidence check
+            run.error = f"confidence on frame {k} raised {type(exc).__name__}: {exc}"
+            return run
     return run
+
+
+def _is_remote(tracker) -> bool:
+    from sim.loop.tracker_process import ProcessTracker
+
+    return isinstance(tracker, ProcessTracker)
+
+
+def _has_confidence(tracker) -> bool:
+    return tracker.handshake["has_confidence"] if _is_remote(tracker) else callable(getattr(tracker, "confidence", None))
 
 
 def _fmt_box(box) -> str:
@@ -165,9 +191,12 @@ def _interface(tracker, first: _Pass) -> Check:
         return Check(name="interface", status="FAIL", detail=first.error)
     if first.malformed is not None:
         return Check(name="interface", status="FAIL", detail=first.malformed)
-    own = [f"{attr}={getattr(tracker, attr)!r}" for attr in ("name", "deterministic", "features")
-           if hasattr(tracker, attr)]
-    if callable(getattr(tracker, "confidence", None)):
+    if _is_remote(tracker):
+        own = [f"{attr}={value}" for attr, value in tracker.handshake["members"].items()]
+    else:
+        own = [f"{attr}={getattr(tracker, attr)!r}" for attr in ("name", "deterministic", "features")
+               if hasattr(tracker, attr)]
+    if _has_confidence(tracker):
         own.append("confidence()")
     return Check(name="interface", status="ok",
                  detail=f"initialize/update return TrackResult; optional members: {', '.join(own) or 'none'}")
@@ -219,9 +248,11 @@ def _determinism(tracker, first: _Pass, second: _Pass) -> Check:
 
 
 def _confidence(tracker, first: _Pass, n_on: int) -> Check:
+    conf = np.nan_to_num(first.confidences[1:], nan=0.0)  # a frame without a result: no evidence
     try:
-        conf = np.array([confidence_of(tracker, float(s)) for s in first.scores[1:]])
-        at_nan = confidence_of(tracker, math.nan)
+        at_nan = tracker.handshake["confidence_at_nan"] if _is_remote(tracker) else confidence_of(tracker, math.nan)
+        if isinstance(at_nan, str):  # the tracker process's report of what confidence(NaN) raised
+            raise RuntimeError(at_nan)
     except Exception as exc:  # noqa: BLE001
         return Check(name="confidence", status="FAIL", detail=f"confidence raised {type(exc).__name__}: {exc}")
     bad = ~((conf >= 0) & (conf <= 1))
@@ -229,13 +260,13 @@ def _confidence(tracker, first: _Pass, n_on: int) -> Check:
         what = f"frame {int(np.argmax(bad)) + 1}: {conf[bad][0]!r}" if bad.any() else f"score NaN: {at_nan!r}"
         return Check(name="confidence", status="FAIL", detail=f"confidence outside [0, 1] ({what})")
     on, gone = float(np.median(conf[:n_on - 1])), float(np.median(conf[n_on + 1:]))  # 2 frames to notice
-    how = "its confidence()" if callable(getattr(tracker, "confidence", None)) else "score clipped to [0, 1]"
+    how = "its confidence()" if _has_confidence(tracker) else "score clipped to [0, 1]"
     detail = f"median {on:.2f} on target, {gone:.2f} with the target gone ({how})"
     if on < gone + SEPARATION:
         return Check(name="confidence", status="warn",
                      detail=f"{detail}: it does not drop when the target leaves, so the loss check relies on the "
                             "innovation gate and plausibility checks alone" + (
-                                "" if callable(getattr(tracker, "confidence", None))
+                                "" if _has_confidence(tracker)
                                 else "; define confidence(score) if the score is not on [0, 1]"))
     return Check(name="confidence", status="ok", detail=detail)
 
@@ -243,7 +274,7 @@ def _confidence(tracker, first: _Pass, n_on: int) -> Check:
 def _spawned(source: TrackerSource, first: _Pass, frames, init_box, deterministic: bool, cn_table) -> Check:
     from sim.loop.tracker_process import TrackerProcess, TrackerProcessConfig
 
-    config = TrackerProcessConfig(warm_up=False, startup_timeout_s=120.0, frame_timeout_s=60.0)
+    config = TrackerProcessConfig(warm_up=False, startup_timeout_s=120.0, init_timeout_s=60.0, update_timeout_s=60.0)
     t0 = time.perf_counter()
     try:
         with TrackerProcess(source.spec, frames[0].shape, config, cn_table=cn_table) as proc:
@@ -279,29 +310,65 @@ def _speed(first: _Pass, second: _Pass) -> Check:
                         f"{TARGET_SIDE_PX} px target){slow}")
 
 
-def check_tracker(spec: str, spawn: bool = True, cn_table="auto") -> tuple[TrackerSource, list[Check]]:
+def _open(source: TrackerSource, cn_table, config):
+    """The tracker to check: a built-in here, a user's in a process of its own (built now: a spec error is raised)."""
+    from sim.loop.tracker_process import ProcessTracker
+
+    if not is_isolated(source):
+        return build(source, cn_table=cn_table)
+    tracker = ProcessTracker(source.spec, config, cn_table=cn_table)
+    try:
+        tracker.start(FRAME_HW + (3,))
+    except BaseException:
+        tracker.close()
+        raise
+    return tracker
+
+
+def check_tracker(spec: str, spawn: bool = True, cn_table="auto",
+                  config=None) -> tuple[TrackerSource, list[Check]]:
     """Run every check on ``spec``.
+
+    Parameters
+    ----------
+    config : TrackerProcessConfig, optional
+        How a user's tracker's process runs (its time-outs); default :class:`TrackerProcessConfig()`.
 
     Raises
     ------
     TrackerSpecError, TrackerError
         The spec names nothing buildable (what :func:`tracker.specs.build` raises).
     """
-    source = resolve(spec)
+    from sim.loop.tracker_process import TrackerProcessConfig, check_spec
+
+    config = config or TrackerProcessConfig()
+    source = check_spec(spec)
     frames, truth = synthetic_sequence()
-    tracker = build(source, cn_table=cn_table)
-    first = _track(tracker, frames, truth[0])
-    checks = [_interface(tracker, first)]
-    if checks[0].status == "FAIL":
-        return source, checks
-    second = _track(build(source, cn_table=cn_table), frames, truth[0])
+    tracker = _open(source, cn_table, config)
+    again = None
+    try:
+        first = _track(tracker, frames, truth[0])
+        checks = [_interface(tracker, first)]
+        if checks[0].status == "FAIL":
+            return source, checks
+        again = _open(source, cn_table, config)
+        return source, _the_rest(source, tracker, first, _track(again, frames, truth[0]), frames, truth, spawn,
+                                 cn_table, checks)
+    finally:
+        for t in (tracker, again):
+            if callable(getattr(t, "close", None)):
+                t.close()
+
+
+def _the_rest(source, tracker, first: _Pass, second: _Pass, frames, truth, spawn: bool, cn_table,
+              checks: list[Check]) -> list[Check]:
     checks += [_boxes(first, truth), _determinism(tracker, first, second),
                _confidence(tracker, first, len(truth))]
     deterministic = bool(getattr(tracker, "deterministic", True))
     if spawn:
         checks.append(_spawned(source, first, frames, truth[0], deterministic, cn_table))
     checks.append(_speed(first, second))
-    return source, checks
+    return checks
 
 
 def report(source: TrackerSource, checks: list[Check]) -> str:

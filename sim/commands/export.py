@@ -31,9 +31,9 @@ def run(args: argparse.Namespace) -> int:
     from sim.experiments.export import ExportError, export_sequence
     from sim.loop.record import VISIBLE_MIN
     from sim.signals import StopSignals
-    from tracker.specs import resolve
+    from sim.loop.tracker_process import check_spec
 
-    resolve(args.tracker, allow_oracle=True)
+    check_spec(args.tracker, allow_oracle=True)  # a user's module is imported in a process of its own only
     cfg = load_scene(args.scene, parse_assignments(args.set))
     check_frames(args.frames, cfg)
     writable_folder(Path(args.out), "--out folder")

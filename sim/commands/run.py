@@ -51,9 +51,9 @@ def register(subparsers) -> None:
 def _check_run_arguments(args: argparse.Namespace) -> None:
     from scenes.loader import MAX_DURATION_S
     from sim.seeds import MAX_SEED
-    from tracker.specs import resolve
+    from sim.loop.tracker_process import check_spec
 
-    resolve(args.tracker, allow_oracle=True)  # one line naming the spec and the reason, before anything is built
+    check_spec(args.tracker, allow_oracle=True)  # one line naming the spec and the reason, before anything is built
     if args.seed is not None and not 0 <= args.seed <= MAX_SEED:
         raise CLIError(f"--seed must be an integer in [0, 2**63-1], got {args.seed}")
     if args.duration is not None and not (math.isfinite(args.duration) and 0 < args.duration <= MAX_DURATION_S):
@@ -138,6 +138,7 @@ def _fly(args: argparse.Namespace, cfg, out: Path, rrd: Path | None, stop: StopS
         try:
             # the loop appends each finished frame to frames.csv: a killed run keeps them
             loop = ClosedLoop(cfg, options, frames_csv=out / "frames.csv")
+            loop.scene_source = str(scene_path)  # a scene that starts with no target in view names its file
         except KeyboardInterrupt:
             print("uavtrack run: interrupted while building the scene; nothing was simulated", file=sys.stderr)
             return stop.exit_code

@@ -6,7 +6,7 @@ import argparse
 from dataclasses import dataclass
 
 from tracker import registry
-from tracker.specs import ENTRY_POINT_GROUP, ORACLE, TrackerSpecError, build, entry_points, resolve
+from tracker.specs import ENTRY_POINT_GROUP, ORACLE, classify, entry_points
 
 NAME = "trackers"
 
@@ -37,9 +37,15 @@ def list_trackers(build_plugins: bool = True) -> list[TrackerListing]:
     ----------
     build_plugins : bool
         Call each plugin's factory to prove it builds (a plugin cannot say
-        otherwise whether its assets are there). Built-ins are judged
-        without building them (:func:`tracker.registry.unavailable_reason`).
+        otherwise whether its assets are there), each in a spawned process of
+        its own (:func:`sim.loop.tracker_process.probe_tracker`): a plugin
+        that raises, calls ``sys.exit`` or ``os._exit``, or hangs is listed
+        as not building, with why, and the others are still listed. Without
+        it the plugins are only imported, in the same way. Built-ins are
+        judged without building them (:func:`tracker.registry.unavailable_reason`).
     """
+    from sim.loop.tracker_process import probe_tracker
+
     rows = []
     for name in registry.TRACKER_NAMES:
         reason = registry.unavailable_reason(name)
@@ -55,13 +61,13 @@ def list_trackers(build_plugins: bool = True) -> list[TrackerListing]:
                                             f"{eps[0].value} instead)"))
             continue
         try:
-            source = resolve(name)
-            if build_plugins:
-                build(source)
-            rows.append(TrackerListing(name=name, source="entry point", buildable=True, note=source.origin))
-        except TrackerSpecError as exc:
-            reason = str(exc).removeprefix(f"tracker {name!r}: ")
-            rows.append(TrackerListing(name=name, source="entry point", buildable=False, note=reason))
+            origin = classify(name).origin
+            probe_tracker(name, build=build_plugins)
+            rows.append(TrackerListing(name=name, source="entry point", buildable=True, note=origin))
+        except Exception as exc:  # noqa: BLE001 - whatever the plugin did, it is one line of the listing
+            reason = " ".join(str(exc).split()).removeprefix(f"tracker {name!r}: ")
+            rows.append(TrackerListing(name=name, source="entry point", buildable=False,
+                                       note=reason or type(exc).__name__))
     return rows
 
 

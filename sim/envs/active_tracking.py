@@ -32,7 +32,7 @@ from ..loop.frame_interval import FlightTimes, FrameInterval, vehicle_state
 from ..loop.frame_row import row_values
 from ..loop.oracle import Oracle
 from ..loop.runner import airspace_of, frame_row, platform_of
-from ..loop.tracker_process import InlineTracker
+from ..loop.tracker_process import InlineTracker, TrackerProcess, TrackerProcessConfig
 from ..seeds import MAX_SEED
 from ..sensors.camera import Intrinsics, check_gl, intrinsics_of
 from ..sensors.capture import Capture
@@ -46,15 +46,34 @@ WALL_TIME_COLUMNS = ("render_ms", "truth_ms", "track_ms", "control_ms")
 _NAN2, _NAN3 = np.full(2, math.nan), np.full(3, math.nan)
 
 
-def build_tracker(spec: str | None, cn_table="auto") -> InlineTracker | Oracle | None:
-    """The tracker seam for ``spec``: None, ``"oracle"`` (the ground truth, its own seam) or any tracker spec."""
+def build_tracker(spec: str | None, cn_table="auto", frame_shape: tuple[int, ...] | None = None,
+                  config: TrackerProcessConfig = TrackerProcessConfig(synchronous=True)
+                  ) -> InlineTracker | TrackerProcess | Oracle | None:
+    """The tracker seam for ``spec``: None, ``"oracle"`` (the ground truth, its own seam) or any tracker spec.
+
+    A built-in runs in this process; a user's tracker (an entry point or a
+    module spec) in a synchronous process of its own for frames of
+    ``frame_shape`` (H, W, 3), so nothing of the environment (its truth
+    included) is in its reach.
+    """
     if spec is None:
         return None
     if spec == "oracle":
         return Oracle()
-    from tracker.specs import build
+    from tracker.specs import build, classify, is_isolated
 
-    return InlineTracker(build(spec, cn_table=cn_table), spec=spec)
+    source = classify(spec)
+    if is_isolated(source):
+        if frame_shape is None:
+            raise ValueError(f"tracker {spec!r} runs in a process of its own, which needs the frame shape")
+        process = TrackerProcess(spec, frame_shape, replace(config, synchronous=True), cn_table=cn_table)
+        try:
+            process.wait_ready()
+        except BaseException:
+            process.close()
+            raise
+        return process
+    return InlineTracker(build(source, cn_table=cn_table), spec=spec)
 
 
 def _finite_or_none(values: dict) -> dict:
@@ -140,10 +159,11 @@ class ActiveTrackingEnv(gymnasium.Env):
             raise ValueError(f"obs_size must be (width, height) in [1, {MAX_RESOLUTION_PX}] px, got {obs_size!r}")
         width, height = (int(v) for v in obs_size)
         if tracker is not None:
-            from tracker.specs import TrackerSpecError, resolve
+            from sim.loop.tracker_process import check_spec
+            from tracker.specs import TrackerSpecError
 
             try:
-                resolve(tracker, allow_oracle=True)
+                check_spec(tracker, allow_oracle=True)  # a user's module is imported in a process of its own only
             except TrackerSpecError as exc:
                 raise ValueError(str(exc)) from None
         if not (math.isfinite(lost_after_s) and lost_after_s > 0):
@@ -230,7 +250,7 @@ class ActiveTrackingEnv(gymnasium.Env):
         self._parts.append(self._truth)
         captures = [self._obs_capture] + ([self._frame_capture] if self._frame_capture is not None else [])
         self.interval = FrameInterval(w, captures, self._truth)
-        self._tracking = build_tracker(self.tracker, self.cn_table)
+        self._tracking = build_tracker(self.tracker, self.cn_table, (K.height, K.width, 3))
         if self._tracking is not None:
             self._parts.append(self._tracking)
         self.platform, self.airspace = platform_of(w, K), airspace_of(w)

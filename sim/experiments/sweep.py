@@ -175,7 +175,8 @@ def load_sweep(path: str | Path) -> Sweep:
     for key in ("name", "baseline"):
         if key in data and not isinstance(data[key], str):
             raise SceneError(f"{p}: {key}: expected a string, got {type(data[key]).__name__} {data[key]!r}")
-    from tracker.specs import TrackerSpecError, resolve
+    from sim.loop.tracker_process import check_spec
+    from tracker.specs import TrackerSpecError
 
     if not data["trackers"]:
         raise SceneError(f"{p}: trackers: expected a non-empty list of tracker specs")
@@ -183,7 +184,7 @@ def load_sweep(path: str | Path) -> Sweep:
         if not isinstance(t, str):
             raise SceneError(f"{p}: trackers[{i}]: expected a tracker spec (a string), got {t!r}")
         try:
-            resolve(t, allow_oracle=True)
+            check_spec(t, allow_oracle=True)  # a user's module is imported in a process of its own only
         except TrackerSpecError as exc:
             raise SceneError(f"{p}: trackers[{i}]: {exc}") from None
     if len(set(data["trackers"])) != len(data["trackers"]):
@@ -255,8 +256,9 @@ def check_trackers(trackers) -> None:
         One line naming the tracker and, from the builder's message, the fix
         (e.g. where NanoTrack's weights go and the command that fetches them).
     """
+    from sim.loop.tracker_process import probe_tracker
     from tracker.errors import TrackerError, TrackerUnavailableError
-    from tracker.specs import build
+    from tracker.specs import build, classify, is_isolated
 
     for name in trackers:
         if name == "oracle":
@@ -264,7 +266,10 @@ def check_trackers(trackers) -> None:
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # a missing optional asset (the CN table) is the run's to report
-                build(name)
+                if is_isolated(classify(name)):
+                    probe_tracker(name)  # a user's tracker is built in a process of its own only
+                else:
+                    build(name)
         except Exception as exc:  # noqa: BLE001 - whatever stops the build stops the sweep, in one line
             kind = type(exc) if isinstance(exc, TrackerError) else TrackerUnavailableError
             why = str(exc) if isinstance(exc, TrackerError) else f"{type(exc).__name__}: {exc}"

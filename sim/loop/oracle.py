@@ -3,10 +3,14 @@
 The oracle is the loop's own, internal path to the truth. It is not a
 tracker object and cannot be built from a spec: the runner builds it when
 asked for ``"oracle"`` and hands it the truth box of each frame with that
-frame. Trackers built from specs (built-ins and plugins alike) sit behind
-:class:`sim.loop.tracker_process.InlineTracker` or
+frame. Trackers built from specs sit behind
+:class:`sim.loop.tracker_process.InlineTracker` (built-ins only) or
 :class:`~sim.loop.tracker_process.TrackerProcess`, whose ``submit`` takes no
-truth at all, so no tracker can read the answer, whatever attributes it has.
+truth at all. A user's tracker (an entry point or a module spec) always runs
+in a ``TrackerProcess``, a process of its own that gets only frames and the
+first box, so it cannot read the truth from this process's memory either;
+that process keeps its user's rights (files on disk such as the annotations,
+``/proc``), as ``docs/notes/plugins.md`` sets out.
 """
 
 from __future__ import annotations

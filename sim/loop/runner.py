@@ -7,7 +7,7 @@ import math
 import os
 import platform
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import cv2
@@ -19,11 +19,12 @@ from controllers.safety import Airspace
 from scenes.config import SceneConfig
 from tracker.errors import TrackerInputError
 from tracker.specs import build as build_tracker
-from tracker.specs import resolve as resolve_tracker
+from tracker.specs import classify as classify_tracker
+from tracker.specs import is_isolated
 
 from ..sensors.camera import check_gl, intrinsics_of
 from ..sensors.capture import Capture
-from ..sensors.truth import GroundTruth
+from ..sensors.truth import GroundTruth, initial_box
 from ..world import SimulationDiverged, World
 from .frame_interval import FlightTimes, FrameInterval
 from .frame_row import FrameRow
@@ -31,7 +32,7 @@ from .jitter import JitterMeter
 from .latency import LatencyQueue
 from .oracle import Oracle
 from .record import RecordWriteError, RunRecord
-from .tracker_process import InlineTracker, TrackerProcess
+from .tracker_process import InlineTracker, TrackerProcess, TrackerProcessConfig
 
 _MUJOCO_TO_RDF = np.diag([1.0, -1.0, -1.0])  # MuJoCo camera axes (x right, y up, z back) -> FrameRow's (x right, y down, z fwd)
 
@@ -46,6 +47,8 @@ class RunOptions:
     onboard_speed: float = 1.0  # onboard computer slowness vs. this machine (2 = twice as slow)
     cn_table: object = "auto"  # Color Names table for CPCF-family trackers
     tracker_process: bool = True  # track in a second process while the next frame renders (latency >= 1 frame)
+    # how a tracker process runs (time-outs of initialize and update); a user's tracker always has one
+    tracker_config: TrackerProcessConfig = TrackerProcessConfig()
 
 
 @dataclass
@@ -154,12 +157,16 @@ class ClosedLoop:
                  frames_csv: Path | None = None) -> None:
         self.cfg, self.options, self.observer, self.frames_csv = cfg, options, observer, frames_csv
         r = cfg.rates
-        self.source = source = resolve_tracker(options.tracker, allow_oracle=True)  # a bad spec fails here, first
+        # a bad spec fails here, first; a user's module is imported in its own process only
+        self.source = source = classify_tracker(options.tracker, allow_oracle=True)
+        self.scene_source = cfg.name  # what an error about the scene names (the CLI sets the scene file)
         pipelined = (options.tracker_process and source.kind != "oracle" and not options.realtime
                      and cfg.latency_control_steps >= r.control_hz // r.camera_hz)
-        # the child imports and warms its tracker up while the world builds
+        # A user's tracker never runs here: without pipelining its process is synchronous (the loop waits while it
+        # tracks, so a worker filling a core never has two busy processes). The child warms up while the world builds.
         process = TrackerProcess(options.tracker, (cfg.camera.height, cfg.camera.width, 3),
-                                 cn_table=options.cn_table) if pipelined else None
+                                 replace(options.tracker_config, synchronous=not pipelined),
+                                 cn_table=options.cn_table) if pipelined or is_isolated(source) else None
         try:
             self._build(cfg, options, process, source)
         except BaseException:
@@ -251,7 +258,7 @@ class ClosedLoop:
     def _submit(self, ex: _Exposure) -> None:
         if self.options.realtime and ex.k > 0 and ex.t < self._busy_until:
             return  # the onboard computer is still busy with an earlier frame
-        init_box = ex.truth.box if ex.k == 0 else None
+        init_box = initial_box(ex.truth, self.scene_source) if ex.k == 0 else None
         if self.oracle is not None:
             self.oracle.submit(ex.k, self.capture.bgr, init_box, truth_box=ex.truth.box)
         else:

@@ -245,10 +245,10 @@ def test_signal_while_the_loop_is_built_stops_before_the_first_frame(tmp_path, c
 @rendering
 def test_target_out_of_view_at_start_names_scene_and_frame(tmp_path, capfd):
     scene = _tiny_scene(tmp_path, subs={"start_tilt_deg = 40.0": "start_tilt_deg = -20.0"})  # looking at the sky
-    line = _refused(capfd, str(scene), "--tracker", "mil", "--duration", "0.5", "--out", str(tmp_path / "o"),
-                    "--no-rrd", "--quiet",
-                    names=(str(scene), "frame 0 (t = 0.000 s)", "tracker mil", "init box has a non-finite value"))
-    assert "is the target in view at t = 0?" in line
+    # the runner starts the tracker on sim.sensors.truth.initial_box, which refuses a frame 0 with no target seen:
+    # the scene is to blame, not the tracker, so this is no tracker failure
+    _refused(capfd, str(scene), "--tracker", "mil", "--duration", "0.5", "--out", str(tmp_path / "o"),
+             "--no-rrd", "--quiet", names=(str(scene), "frame 0 (t = 0 s)", "not in the camera's view"))
     assert not (tmp_path / "o" / "summary.json").exists()  # the run never started: no summary claims it did
 
 

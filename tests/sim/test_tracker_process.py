@@ -245,7 +245,7 @@ def test_a_killed_child_is_a_runtime_error_naming_the_tracker_not_a_hang():
     with pytest.raises(RuntimeError, match=r"tracker process for 'srdcf' \(pid \d+\) died \(killed by SIGKILL\)"):
         proc.submit(1, frames[1])
         proc.collect()
-    assert time.monotonic() - t0 < COLD.frame_timeout_s  # detected from the process sentinel, not the timeout
+    assert time.monotonic() - t0 < COLD.update_timeout_s  # detected from the process sentinel, not the timeout
     assert not any(_shm_exists(n) for n in names)
     with pytest.raises(RuntimeError, match="unusable"):
         proc.submit(2, frames[1])

@@ -100,7 +100,8 @@ def test_a_user_tracker_that_defines_truth_box_never_receives_the_truth(in_child
     rows = _Rows()
     loop = ClosedLoop(load_scene("chase_car", TINY), RunOptions(tracker=f"{PLUGINS}:TruthPeeker", duration_s=0.5,
                                                                 tracker_process=in_child), observer=rows)
-    assert (type(loop.tracking).__name__ == "TrackerProcess") == in_child
+    # a user's tracker always has a process of its own; asked for in-process tracking, it is a synchronous one
+    assert type(loop.tracking).__name__ == "TrackerProcess" and loop.tracking.config.synchronous == (not in_child)
     rec = loop.run()
     assert rec.error is None and len(rows.rows) == 15
     truth = np.array([r.truth_box for r in rows.rows])
@@ -108,8 +109,6 @@ def test_a_user_tracker_that_defines_truth_box_never_receives_the_truth(in_child
     # TruthPeeker scores 0 and reports the truth from the first frame it is handed one
     assert [r.score for r in rows.rows[1:]] == [1.0] * 14
     assert all(np.array_equal(r.track_box, rows.rows[0].truth_box) for r in rows.rows)
-    if not in_child:
-        assert loop.tracking.tracker.truth_box is None and not loop.tracking.tracker.received
 
 
 def test_trackers_lists_builtins_the_oracle_and_entry_points_with_buildability(tmp_path, monkeypatch, capsys):
@@ -139,13 +138,13 @@ def test_check_tracker_names_each_failure_and_exits_1(capsys, attr, failed, deta
     assert "FAIL" in line and detail in line, line
 
 
-def test_check_tracker_flags_a_score_off_the_confidence_scale_and_a_tracker_a_child_cannot_build(capsys):
+def test_check_tracker_flags_a_score_off_the_confidence_scale_and_a_tracker_a_child_cannot_build(capfd):
     assert main(["check-tracker", f"{PLUGINS}:Brightness", "--no-spawn"]) == 1  # it also stands still: boxes fail
-    confidence = next(ln for ln in capsys.readouterr().out.splitlines() if ln.strip().startswith("confidence"))
+    confidence = next(ln for ln in capfd.readouterr().out.splitlines() if ln.strip().startswith("confidence"))
     assert "warn" in confidence and "define confidence(score)" in confidence, confidence
-    assert main(["check-tracker", f"{PLUGINS}:parent_only"]) == 1
-    spawn = next(ln for ln in capsys.readouterr().out.splitlines() if ln.strip().startswith("spawn"))
-    assert "FAIL" in spawn and "needs the session's display" in spawn, spawn
+    # a user's tracker is only ever built in a process of its own: one that builds only here cannot fly at all
+    assert main(["check-tracker", f"{PLUGINS}:parent_only"]) == 2
+    assert "needs the session's display" in _one_error(capfd, "check-tracker")
 
 
 def test_check_tracker_refuses_an_unbuildable_spec_like_every_command(capfd):

@@ -216,7 +216,7 @@ def test_tracker_input_error_mid_sequence_gets_sequence_and_frame(tmp_path, monk
     from tracker.specs import TrackerSource
 
     # a plugin-style spec: resolved by the stub, built by the real tracker.specs.build
-    monkeypatch.setattr(runner, "resolve_tracker",
+    monkeypatch.setattr(runner, "classify_tracker",
                         lambda name: TrackerSource(spec=name, kind="module", origin=name, factory=Refuses))
     (seq,) = load_dataset(tmp_path)
     with pytest.raises(DatasetError) as exc:

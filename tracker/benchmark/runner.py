@@ -12,7 +12,7 @@ import numpy as np
 
 from ..errors import TrackerInputError
 from ..specs import build as build_tracker
-from ..specs import resolve as resolve_tracker
+from ..specs import classify as classify_tracker
 from .dataset import Sequence, valid_box_mask
 from .metrics import SequenceScore, score_sequence
 
@@ -100,11 +100,16 @@ def _mean(values) -> float:
 
 def run_benchmark(sequences: list[Sequence], tracker_names: list[str], out_dir: str | Path,
                   cn_table="auto", show_progress: bool = True, log=print, title: str = "UAV123",
-                  observer=None) -> dict:
+                  observer=None, open_tracker=None) -> dict:
     """Evaluate trackers on sequences and write results under ``out_dir``.
 
     ``tracker_names`` are tracker specs (:mod:`tracker.specs`); all are
-    resolved and built before the first frame is read. Writes
+    resolved and built before the first frame is read. ``open_tracker(source,
+    cn_table)`` builds each one (default :func:`tracker.specs.build`, in this
+    process); the ``bench`` command passes one that runs a user's tracker in a
+    process of its own (:class:`sim.loop.tracker_process.ProcessTracker`),
+    which this package, below ``sim``, cannot name. Trackers with a
+    ``close()`` are closed at the end. Writes
     ``<tracker>/<seq>.txt`` (boxes; ``<tracker>`` is the spec as one path
     component, :attr:`tracker.specs.TrackerSource.slug`), ``<tracker>/<seq>_scores.txt``,
     ``metrics.json``, ``timing.json`` and the precision/success plots.
@@ -126,8 +131,9 @@ def run_benchmark(sequences: list[Sequence], tracker_names: list[str], out_dir: 
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    sources = {name: resolve_tracker(name) for name in tracker_names}  # a spec that names nothing fails first
-    trackers = {name: build_tracker(source, cn_table=cn_table) for name, source in sources.items()}
+    sources = {name: classify_tracker(name) for name in tracker_names}  # a spec that names nothing fails first
+    opener = open_tracker or (lambda source, cn_table: build_tracker(source, cn_table=cn_table))
+    trackers = {name: opener(source, cn_table) for name, source in sources.items()}
     scores: dict[str, dict[str, SequenceScore]] = {n: {} for n in tracker_names}
     metrics: dict = {n: {"sequences": {}, "mean": {}, "features": []} for n in tracker_names}
     timing: dict = {"decode": {}, "tracker_fps": {n: {} for n in tracker_names}}
@@ -185,6 +191,9 @@ def run_benchmark(sequences: list[Sequence], tracker_names: list[str], out_dir: 
         log(f"{'decode':>14s} {seq.name:>14s}  {timing['decode'][seq.name]['ms_per_frame']:.1f} ms/frame (not timed as tracking)")
         write_summaries()
     write_summaries()
+    for tracker in trackers.values():
+        if callable(getattr(tracker, "close", None)):
+            tracker.close()
     if observer is not None:
         observer.close()
     return metrics

@@ -4,9 +4,10 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 from pathlib import Path
 
-from sim.cli import CLIError
+from sim.cli import EXIT_BAD_INPUT, CLIError
 from sim.commands.arguments import CN_TABLE_HELP, add_image_codec_option, csv_list
 from sim.run_folder import writable_folder
 
@@ -38,7 +39,9 @@ def open_tracker(source, cn_table):
     from tracker.specs import build, is_isolated
 
     if is_isolated(source):
-        return ProcessTracker(source.spec, cn_table=cn_table)
+        tracker = ProcessTracker(source.spec, cn_table=cn_table)
+        tracker.handshake  # noqa: B018 - builds it now: a tracker that cannot be built fails before any frame
+        return tracker
     return build(source, cn_table=cn_table)
 
 
@@ -73,4 +76,8 @@ def run(args: argparse.Namespace) -> int:
         mean = m["mean"]
         print(f"  {name:>14s}  precision {mean['precision']:.3f}  auc {mean['auc']:.3f}  fps {mean['fps']:.1f}  "
               f"features {'+'.join(m['features'])}")
-    return 0
+    failures = [f for m in metrics.values() for f in m.get("failures", [])]
+    for f in failures:  # one line each; its sequence counts the frames from the failure on as failed
+        print(f"uavtrack bench: error: {f['where']} failed: {f['reason']} (scored as failed frames from there; "
+              f"metrics in {out / 'metrics.json'})", file=sys.stderr)
+    return EXIT_BAD_INPUT if failures else 0

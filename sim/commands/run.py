@@ -10,7 +10,8 @@ import time
 from pathlib import Path
 
 from sim.cli import EXIT_BAD_INPUT, CLIError
-from sim.commands.arguments import CN_TABLE_HELP, add_image_codec_option, add_set_option
+from sim.commands.arguments import (CN_TABLE_HELP, add_image_codec_option, add_set_option,
+                                    add_tracker_timeout_options, tracker_config_of)
 from sim.run_folder import claim_default_run_dir, prepare_run_folder
 from sim.signals import StopSignals
 
@@ -45,6 +46,7 @@ def register(subparsers) -> None:
                      help="with --serve-web: the address to listen on (default 127.0.0.1; 0.0.0.0 for every interface)")
     add_image_codec_option(run)
     run.add_argument("--cn-table", help=CN_TABLE_HELP)
+    add_tracker_timeout_options(run)
     run.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -123,7 +125,7 @@ def _fly(args: argparse.Namespace, cfg, out: Path, rrd: Path | None, stop: StopS
 
     options = RunOptions(tracker=args.tracker, duration_s=args.duration, realtime=args.realtime,
                          onboard_speed=args.onboard_speed if args.onboard_speed is not None else 1.0,
-                         cn_table=args.cn_table or "auto")
+                         cn_table=args.cn_table or "auto", tracker_config=tracker_config_of(args))
     with contextlib.ExitStack() as serving:
         connect = args.connect
         if args.serve_web:  # the rerun executable serves it, bound to --bind (the SDK's server takes no address)
@@ -154,7 +156,6 @@ def _fly_observed(args, cfg, out: Path, loop, rrd: Path | None, connect: str | N
     from scenes.loader import scene_file
     from sim.loop.runner import write_summary
     from sim.rerun.rrd_file import LogWriteError
-    from tracker.errors import TrackerInputError
 
     source = scene_file(scene_path)  # the file's path and digest, read before the flight (summary.json's scene_file)
     logger = None
@@ -165,23 +166,14 @@ def _fly_observed(args, cfg, out: Path, loop, rrd: Path | None, connect: str | N
                                              RerunLogOptions(video=VideoOptions(codec=args.image_codec)))
     duration = args.duration if args.duration is not None else cfg.duration_s
     n_frames = int(round(duration * cfg.rates.camera_hz))
-    done = 0
     with tqdm(total=n_frames, desc=f"{cfg.name} {args.tracker}", unit="fr", disable=args.quiet) as bar:
         def progress(rec, wall):
-            nonlocal done
-            done = len(rec)
             bar.update(1)
             if len(rec) % 15 == 0:
                 bar.set_postfix(rtf=f"{len(rec) / cfg.rates.camera_hz / max(wall, 1e-9):.2f}",
                                 in_frame=f"{rec.in_frame_ratio:.3f}")
-        try:
+        try:  # a tracker's failure ends the run as record.error (TrackerFailed: ...), with its summary
             record = loop.run(progress=progress)
-        except TrackerInputError as exc:
-            frame = getattr(exc, "frame", done)
-            hint = " (the tracker starts from the projected ground truth: is the target in view at t = 0?)" \
-                if frame == 0 else ""
-            raise CLIError(f"{scene_path}: frame {frame} (t = {frame / cfg.rates.camera_hz:.3f} s): "
-                           f"tracker {args.tracker}: {exc}{hint}") from None
         except LogWriteError as exc:  # the log's disk is full: the run ends there, with its summary
             record = loop.record
             record.error = f"{exc.filename}: {exc.strerror}"

@@ -60,10 +60,12 @@ def run(args: argparse.Namespace) -> int:
         report = write_report(sweep, records, out) if records else None
     failed = sum(1 for r in records if r.get("outcome") == "error")
     crashed = sum(1 for r in records if r.get("outcome") == "crashed")
+    tracker_failed = sum(1 for r in records if r.get("outcome") == "tracker_failed")
     if stop.requested:
         print(f"uavtrack sweep: stopped by {stop.name}: {len(records)} of {total} runs done are kept in "
               f"{out / 'runs'}; results.csv, summary.json" + (" and report.md" if report else "")
               + " are written for them (run the same command again to go on)", file=sys.stderr)
         return stop.exit_code
-    print(f"{len(records)} runs ({crashed} crashed, {failed} failed) -> {out / 'results.csv'}; report: {report}")
+    print(f"{len(records)} runs ({crashed} crashed, {tracker_failed} ended by their tracker's failure, {failed} "
+          f"failed) -> {out / 'results.csv'}; report: {report}")
     return 0

@@ -127,6 +127,7 @@ def write_report(sweep: Sweep, records: list[dict], out: Path, planned: int | No
     kinds = [r.get("outcome") or stats.outcome(r) for r in records]
     usable = [r for r, k in zip(records, kinds) if k != stats.ERROR]
     crashed = [r for r, k in zip(records, kinds) if k == stats.CRASHED]
+    tracker_failed = [r for r, k in zip(records, kinds) if k == stats.TRACKER_FAILED]
     errors = [r for r, k in zip(records, kinds) if k == stats.ERROR]
     complete = [r for r, k in zip(records, kinds) if k == stats.COMPLETED]
     duration = max((r["summary"]["runtime"]["sim_seconds"] for r in complete), default=sweep.duration_s or 0.0)
@@ -144,13 +145,15 @@ def write_report(sweep: Sweep, records: list[dict], out: Path, planned: int | No
     lines = [f"# Sweep `{sweep.name}`", "",
              f"Base scene `{sweep.base_scene}`, trackers {', '.join(f'`{t}`' for t in sweep.trackers)} "
              f"(baseline `{sweep.baseline}`), seeds {_seed_text(sweep.seeds)}, {len(records)} runs: "
-             f"{len(complete)} completed, {len(crashed)} crashed (counted as failures), {len(errors)} errors"
+             f"{len(complete)} completed, {len(crashed)} crashed (counted as failures), {len(tracker_failed)} "
+             f"ended by their tracker's failure (counted as failures), {len(errors)} errors"
              + (f"; {missing} of the {planned} planned runs are not done" if missing else "")
              + ". Every tracker ran every cell with the same seeds, so each seed is a paired comparison with the "
              "baseline.", ""]
     lines += _code_lines(out / "summary.json")
     lines += _throughput_lines(out / "summary.json")
     lines += _crash_rule_lines(crashed)
+    lines += _tracker_failure_rule_lines(tracker_failed)
     lines += _verdict_lines(sweep, rows, significant)
     lines += _unoccluded_lines(sweep, records, rows, clear, params)
     lines += _ranking_lines(sweep, usable, duration, rows)
@@ -181,6 +184,14 @@ def write_report(sweep: Sweep, records: list[dict], out: Path, planned: int | No
                   "|---|---|---|---|---|"]
         lines += [f"| `{r['tracker']}` | {r['seed']} | {r['params']} | {r['summary'].get('frames')}/"
                   f"{r['summary'].get('frames_planned')} | {r.get('error')} |" for r in crashed]
+        lines.append("")
+    if tracker_failed:
+        lines += ["## Runs their tracker ended", "",
+                  "The tracker raised, returned something that is not a box, its process died, or it gave no answer "
+                  "in time. Counted as failures over their planned frames, as crashes are.", "",
+                  "| tracker | seed | parameters | frames flown | reason |", "|---|---|---|---|---|"]
+        lines += [f"| `{r['tracker']}` | {r['seed']} | {r['params']} | {r['summary'].get('frames')}/"
+                  f"{r['summary'].get('frames_planned')} | {r.get('error')} |" for r in tracker_failed]
         lines.append("")
     if errors:
         lines += ["## Failed runs (errors)", "",
@@ -268,6 +279,14 @@ def _crash_rule_lines(crashed: list[dict]) -> list[str]:
             "survival curves the crash is a loss at its time, never a censoring"
             + (f" ({len(crashed)} crashed run{'s' if len(crashed) != 1 else ''} here, listed at the end)."
                if crashed else " (no run crashed here)."), ""]
+
+
+def _tracker_failure_rule_lines(failed: list[dict]) -> list[str]:
+    return ["**A tracker's failure counts against it, as a crash does.** A run its tracker ended (outcome "
+            "`tracker_failed`) is scored over its planned frames, the frames after the failure as failures, so a "
+            "tracker cannot drop its bad runs by failing on them"
+            + (f" ({len(failed)} such run{'s' if len(failed) != 1 else ''} here, listed at the end)."
+               if failed else " (no tracker failed here)."), ""]
 
 
 def analysed_parameters(sweep: Sweep) -> tuple[str, ...]:

@@ -6,14 +6,18 @@ vibration. The statistics here work on the per-pair differences
 ``d_i = metric(tracker, unit i) - metric(baseline, unit i)``, where a unit is
 one (parameter set, seed).
 
-A run has one of three outcomes (:func:`outcome`). A *completed* run flew its
+A run has one of four outcomes (:func:`outcome`). A *completed* run flew its
 planned frames. A *crashed* run ended in ``SimulationDiverged`` (the vehicle
 hit the ground, or its physics blew up): that is the worst result a tracker
 can give, never a missing value, so its scores are counted over its *planned*
 frames, the frames after the crash out of frame with IoU 0 and centre error
 infinite (:func:`planned_value`), and the crash is an event at its time in the
-survival curves (:func:`survival_time`). Any other failure (an exception in
-the code, a missing asset) is an *error*: it has no result, its pair is
+survival curves (:func:`survival_time`). A run whose tracker failed
+(*tracker_failed*: its code raised, returned something that is not a box,
+its process died, or it gave no answer in time; the runner's error starts
+with ``TrackerFailed``) is counted exactly as a crash is, so a tracker cannot
+drop its bad runs by failing on them. Any other failure (an exception in the
+testbed's code, a missing asset) is an *error*: it has no result, its pair is
 dropped, ``n`` says how many remain, and the report lists it.
 
 Everything is deterministic: resampling draws come from ``sim.seeds.stream``
@@ -45,15 +49,19 @@ _CHUNK = 1 << 16  # sign patterns evaluated per matrix product (memory bound: _C
 # ---------------------------------------------------------------- run outcomes
 
 COMPLETED, CRASHED, ERROR = "completed", "crashed", "error"
+TRACKER_FAILED = "tracker_failed"  # the tracker's own failure: counted as the worst outcome, as a crash is
 CRASH_ERROR_PREFIX = "SimulationDiverged"  # how the runner names a flight that ended in a crash or a physics blow-up
+TRACKER_FAILED_PREFIX = "TrackerFailed"  # how the runner names a run its tracker ended (sim.loop.runner)
+ENDED_EARLY = (CRASHED, TRACKER_FAILED)  # outcomes scored over the planned frames, the rest failures
 PLANNED_METRICS = ("in_frame_ratio", "auc", "precision", "time_to_first_loss_s")  # what planned_value rescales
 
 
 def outcome(rec: dict) -> str:
-    """A sweep run record's outcome: :data:`COMPLETED`, :data:`CRASHED` or :data:`ERROR`.
+    """A sweep run record's outcome: :data:`COMPLETED`, :data:`CRASHED`, :data:`TRACKER_FAILED` or :data:`ERROR`.
 
     Crashed: the record has a summary and its error starts with
-    ``SimulationDiverged``. Completed: a summary and no error. Anything else
+    ``SimulationDiverged``. Tracker failed: a summary and an error starting
+    with ``TrackerFailed``. Completed: a summary and no error. Anything else
     (no summary, or another error such as an interruption) is an error.
     """
     summary, error = rec.get("summary"), rec.get("error")
@@ -61,11 +69,13 @@ def outcome(rec: dict) -> str:
         return ERROR
     if not error:
         return COMPLETED
-    return CRASHED if str(error).startswith(CRASH_ERROR_PREFIX) else ERROR
+    if str(error).startswith(CRASH_ERROR_PREFIX):
+        return CRASHED
+    return TRACKER_FAILED if str(error).startswith(TRACKER_FAILED_PREFIX) else ERROR
 
 
 def has_result(rec: dict | None) -> bool:
-    """A completed or crashed run: one that enters the statistics."""
+    """A completed, crashed or tracker-failed run: one that enters the statistics."""
     return rec is not None and outcome(rec) != ERROR
 
 
@@ -74,12 +84,12 @@ def _number(v) -> float:
 
 
 def planned_value(rec: dict, metric: str) -> float:
-    """``metric`` of a run over its planned frames: a crash counts the frames it did not fly as failures.
+    """``metric`` of a run over its planned frames: a crash or a tracker failure counts the frames not flown as failures.
 
     Parameters
     ----------
     rec : dict
-        A run record with a summary (completed or crashed).
+        A run record with a summary (completed, crashed or tracker failed).
     metric : str
         One of :data:`PLANNED_METRICS`.
 
@@ -89,7 +99,8 @@ def planned_value(rec: dict, metric: str) -> float:
         For a completed run the summary's value (NaN where it has none, e.g.
         AUC with no scored frame), except that time to first loss is
         *restricted*: a run never lost counts its own length. For a crashed
-        run that flew ``n`` of ``N`` planned frames, with ``s`` scored frames:
+        run, or one whose tracker failed, that flew ``n`` of ``N`` planned
+        frames, with ``s`` scored frames:
 
         - ``in_frame_ratio``: frames in frame over ``N``;
         - ``precision``, ``auc``: the ``N - n`` frames after the crash count as
@@ -102,7 +113,7 @@ def planned_value(rec: dict, metric: str) -> float:
         (records written before it existed) on precision and AUC.
     """
     s = rec["summary"]
-    crashed = outcome(rec) == CRASHED
+    crashed = outcome(rec) in ENDED_EARLY
     flown = int(s.get("frames") or 0)
     planned = max(int(s.get("frames_planned") or flown), flown)
     missing = planned - flown if crashed else 0
@@ -129,9 +140,9 @@ def planned_value(rec: dict, metric: str) -> float:
 def survival_time(rec: dict) -> tuple[float, bool] | None:
     """(time, event) of a run for the Kaplan-Meier curves of the time to first loss, s.
 
-    The event is the first track loss; a crash before any loss is an event at
-    the crash time (the end of the flown frames). A completed run never lost
-    is censored at its end. None for an error (no result).
+    The event is the first track loss; a crash or a tracker failure before any
+    loss is an event at its time (the end of the flown frames). A completed
+    run never lost is censored at its end. None for an error (no result).
     """
     if not has_result(rec):
         return None
@@ -142,7 +153,7 @@ def survival_time(rec: dict) -> tuple[float, bool] | None:
         return float(loss), True
     if not math.isfinite(end):
         return None
-    return end, outcome(rec) == CRASHED
+    return end, outcome(rec) in ENDED_EARLY
 
 
 def occluded(rec: dict) -> bool | None:

@@ -333,8 +333,39 @@ def execute(spec: RunSpec, tracker_process: bool = True, reuse_builds: bool = Fa
     except Exception as exc:  # a failing run is recorded, the sweep goes on
         record = {**base, "ok": False, "error": f"{type(exc).__name__}: {exc}",
                   "traceback": traceback.format_exc(limit=4)}
+        if _failed_to_start(spec.tracker, exc):  # the sweep built it up front: now it is the tracker's failure
+            record.update(error=f"TrackerFailed: tracker {spec.tracker!r} failed before frame 0: {exc}",
+                          summary=_nothing_flown(cfg, spec))
     record["outcome"] = stats.outcome(record)
     return record
+
+
+def _failed_to_start(tracker: str, exc: Exception) -> bool:
+    """Whether ``exc``, raised while a run was set up, is a user's tracker failing to start (its process died,
+    hung, or its build raised): that counts against the tracker, never as a testbed error."""
+    from tracker.errors import TrackerError
+    from tracker.specs import TrackerSpecError, classify, is_isolated
+
+    if not isinstance(exc, TrackerError) or isinstance(exc, SceneError) or tracker == "oracle":
+        return False
+    try:
+        return is_isolated(classify(tracker))
+    except TrackerSpecError:
+        return False
+
+
+def _nothing_flown(cfg, spec: RunSpec) -> dict:
+    """The summary of a run that flew no frame (its tracker failed to start): every planned frame a failure."""
+    from sim.loop.record import RunRecord, summarise
+    from sim.sensors.camera import intrinsics_of
+
+    duration = spec.duration_s if spec.duration_s is not None else cfg.duration_s
+    rec = RunRecord(cfg, spec.tracker, True, int(round(duration * cfg.rates.camera_hz)), intrinsics_of(cfg))
+    summary = summarise(rec)
+    summary["runtime"] = {k: v for k, v in summary["runtime"].items()
+                          if k not in ("wall_seconds", "realtime_factor", "tracker_fps", "render_fps",
+                                       "physics_seconds", "split_seconds")}
+    return summary
 
 
 def _write_atomic(path: Path, data: dict) -> None:
@@ -639,6 +670,7 @@ def write_sweep_summary(sweep: Sweep, records: list[dict], path: Path, session: 
     data = {"name": sweep.name, "base_scene": sweep.base_scene, "trackers": list(sweep.trackers),
             "baseline": sweep.baseline, "seeds": list(sweep.seeds), "runs_planned": planned,
             "runs_ok": outcomes.count(stats.COMPLETED), "runs_crashed": outcomes.count(stats.CRASHED),
+            "runs_tracker_failed": outcomes.count(stats.TRACKER_FAILED),
             "runs_failed": outcomes.count(stats.ERROR), "runs_missing": planned - len(records),
             "commit": code.get("commit"), "clean": code.get("clean"), "commits": commits, "mixed_code": mixed,
             "runs_executed": runs, "wall_s": wall, "runs_per_minute": _runs_per_minute(runs, wall),

@@ -74,7 +74,10 @@ class _RowFile:
 
 
 def _center_error(a: np.ndarray, b: np.ndarray) -> float:
-    """OTB centre distance, px (inf when the box is not finite)."""
+    """OTB centre distance, px; inf when the tracker's box ``a`` is not finite or has w <= 0 or h <= 0 (a
+    degenerate box is a failed frame, as in :func:`tracker.benchmark.metrics.center_errors`)."""
+    if not (a[2] > 0 and a[3] > 0):
+        return math.inf
     e = math.hypot(a[0] + (a[2] - 1) / 2 - b[0] - (b[2] - 1) / 2, a[1] + (a[3] - 1) / 2 - b[1] - (b[3] - 1) / 2)
     return e if math.isfinite(e) else math.inf
 

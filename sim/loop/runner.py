@@ -17,7 +17,7 @@ from controllers.chase import standoff_error
 from controllers.flight_stack import FlightStack, Measurement, Platform, VehicleState
 from controllers.safety import Airspace
 from scenes.config import SceneConfig
-from tracker.errors import TrackerInputError
+from tracker.errors import TrackerFailed
 from tracker.specs import build as build_tracker
 from tracker.specs import classify as classify_tracker
 from tracker.specs import is_isolated
@@ -32,7 +32,7 @@ from .jitter import JitterMeter
 from .latency import LatencyQueue
 from .oracle import Oracle
 from .record import RecordWriteError, RunRecord
-from .tracker_process import InlineTracker, TrackerProcess, TrackerProcessConfig
+from .tracker_process import InlineTracker, SeamError, TrackerProcess, TrackerProcessConfig, tracker_failure
 
 _MUJOCO_TO_RDF = np.diag([1.0, -1.0, -1.0])  # MuJoCo camera axes (x right, y up, z back) -> FrameRow's (x right, y down, z fwd)
 
@@ -243,6 +243,9 @@ class ClosedLoop:
         except RecordWriteError as exc:  # a full disk ends the run; the rows written so far are kept
             rec.error = f"{exc.filename}: {exc.strerror or exc} (after {len(rec)} frames)"
             self._unfinished = []  # their rows cannot be written either
+        except TrackerFailed as exc:  # the tracker's own failure ends the run and counts against it
+            rec.error = f"TrackerFailed: {exc}"
+            self._unfinished = []  # the failing frame and the one captured after it have no result: not flown
         except KeyboardInterrupt:
             rec.error = "interrupted"
         finally:
@@ -262,7 +265,10 @@ class ClosedLoop:
         if self.oracle is not None:
             self.oracle.submit(ex.k, self.capture.bgr, init_box, truth_box=ex.truth.box)
         else:
-            self.tracking.submit(ex.k, self.capture.bgr, init_box)
+            try:  # a synchronous tracker process answers here; a dead one is found here
+                self.tracking.submit(ex.k, self.capture.bgr, init_box)
+            except TrackerFailed as exc:
+                raise tracker_failure(self.options.tracker, ex.k, exc, init=ex.k == 0, t=ex.t) from exc
         ex.submitted = True
 
     def _collect(self, ex: _Exposure) -> None:
@@ -272,9 +278,10 @@ class ClosedLoop:
             return
         try:
             ex.result, ex.track_s = self.tracking.collect()
-        except TrackerInputError as exc:
-            exc.frame = ex.k  # the frame it failed on: later frames may already be captured
+        except SeamError:  # the loop's own misuse of its seam: a fault of the testbed
             raise
+        except Exception as exc:  # noqa: BLE001 - whatever the tracker's code did is the tracker's failure
+            raise tracker_failure(self.options.tracker, ex.k, exc, init=ex.k == 0, t=ex.t) from exc
         steps = self.cfg.latency_control_steps
         if self.options.realtime:
             delay = self.options.onboard_speed * ex.track_s

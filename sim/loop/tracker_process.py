@@ -1231,3 +1231,36 @@ def check_spec(spec: str, *, allow_oracle: bool = False):
         except Exception as exc:  # noqa: BLE001 - a plugin's import that raised something else
             raise TrackerSpecError(f"tracker {spec!r}: importing it raised {type(exc).__name__}: {exc}") from None
     return source
+
+
+def tracker_failure(name: str, k: int, exc: BaseException, *, init: bool, t: float | None = None) -> TrackerFailed:
+    """What a tracker's failure on frame ``k`` is called, in one line: the tracker, the frame and the reason.
+
+    Parameters
+    ----------
+    name : str
+        The tracker's spec or name.
+    k : int
+        The frame it failed on.
+    exc : BaseException
+        What its seam raised: the tracker's own exception (same type as in its
+        process), a ``MalformedResult``, or a ``TrackerFailed`` of a dead or
+        silent tracker process.
+    init : bool
+        Whether the frame was an ``initialize``.
+    t : float, optional
+        The frame's time, s, for the message.
+    """
+    if isinstance(exc, TrackerFailed):
+        reason = exc.reason.replace("\n", " ")
+        if exc.frame is not None and exc.tracker == name:
+            return exc
+    elif isinstance(exc, tracker_errors.MalformedResult):
+        reason = str(exc)
+    else:
+        text = str(exc).strip().splitlines()
+        reason = (f"{'initialize' if init else 'update'} raised {type(exc).__name__}"
+                  + (f": {text[0]}" if text and text[0] else ""))
+    when = f" (t = {t:.3f} s)" if t is not None else ""
+    return TrackerFailed(f"tracker {name!r} failed on frame {k}{when}: {reason}", tracker=name, frame=k,
+                         reason=reason)

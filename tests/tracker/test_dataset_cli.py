@@ -192,7 +192,7 @@ def test_frame_shape_change_names_the_frame(tmp_path, capfd):
     assert "(120, 160, 3) differs from the first frame's (240, 320, 3)" in line
 
 
-def test_tracker_input_error_mid_sequence_gets_sequence_and_frame(tmp_path, monkeypatch):
+def test_a_tracker_error_mid_sequence_is_its_failure_naming_sequence_and_frame(tmp_path, monkeypatch):
     from tracker.benchmark import runner
     from tracker.errors import TrackerInputError
     from tracker.result import TrackResult
@@ -215,15 +215,18 @@ def test_tracker_input_error_mid_sequence_gets_sequence_and_frame(tmp_path, monk
     _write_dataset(tmp_path, first=3)
     from tracker.specs import TrackerSource
 
-    # a plugin-style spec: resolved by the stub, built by the real tracker.specs.build
+    # a plugin-style spec: classified by the stub, built by the real tracker.specs.build
     monkeypatch.setattr(runner, "classify_tracker",
                         lambda name: TrackerSource(spec=name, kind="module", origin=name, factory=Refuses))
     (seq,) = load_dataset(tmp_path)
-    with pytest.raises(DatasetError) as exc:
-        runner.run_benchmark([seq], ["fake"], tmp_path / "out", show_progress=False, log=lambda *_: None)
+    metrics = runner.run_benchmark([seq], ["fake"], tmp_path / "out", show_progress=False, log=lambda *_: None)
     # frames 3.. in the folder; initialised on the first, the 4th update is the 5th frame: 000007.jpg
-    assert str(exc.value) == (f"{tmp_path / 'data_seq' / 'toy' / '000007.jpg'}: sequence 'toy', frame 7: "
-                              "tracker fake: frame is empty (shape (0,))")
+    (failure,) = metrics["fake"]["failures"]
+    assert failure["where"] == f"{tmp_path / 'data_seq' / 'toy' / '000007.jpg'}: sequence 'toy', frame 7: tracker fake"
+    assert failure["reason"] == "update raised TrackerInputError: frame is empty (shape (0,))"
+    assert metrics["fake"]["sequences"]["toy"]["frames"] == 12  # scored over the whole sequence, the rest failed
+    boxes = read_boxes(tmp_path / "out" / "fake" / "toy.txt")
+    assert np.isnan(boxes[4:]).all() and np.isfinite(boxes[:4]).all()
 
 
 def test_bench_output_must_be_a_folder(tmp_path, capfd):

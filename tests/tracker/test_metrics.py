@@ -65,3 +65,16 @@ def test_nan_prediction_is_a_miss():
     gt = np.array([[0, 0, 10, 10]], float)
     s = score_sequence(np.full((1, 4), np.nan), gt)
     assert s.precision == 0.0 and s.auc == 0.0
+
+
+def test_a_degenerate_or_non_finite_box_is_a_failed_frame_in_every_metric():
+    """A box of no or negative size earns nothing (issue 27): its centre would otherwise count for precision."""
+    gt = np.tile([10.0, 10.0, 20.0, 20.0], (5, 1))
+    # the ground truth's own centre written as boxes of no area: negative, zero, inf and NaN sizes
+    boxes = np.array([[30.0, 30.0, -20.0, -20.0], [20.0, 10.0, 0.0, 20.0], [10.0, 20.0, 20.0, 0.0],
+                      [10.0, 10.0, 20.0, np.inf], [10.0, 10.0, np.nan, 20.0]])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        err, iou, s = center_errors(boxes, gt), overlaps(boxes, gt), score_sequence(boxes, gt)
+    assert np.all(np.isinf(err)) and np.array_equal(iou, np.zeros(5))
+    assert s.precision == 0.0 and s.auc == 0.0 and s.frames == 5

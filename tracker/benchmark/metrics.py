@@ -13,18 +13,31 @@ PRECISION_THRESHOLDS = np.arange(0, 51, dtype=np.float64)
 
 def valid_frames(gt: np.ndarray) -> np.ndarray:
     """Mask of frames with a usable ground truth (finite, positive size), shape (N,)."""
-    return np.all(np.isfinite(gt), axis=1) & (gt[:, 2] > 0) & (gt[:, 3] > 0)
+    return valid_boxes(gt)
+
+
+def valid_boxes(boxes: np.ndarray) -> np.ndarray:
+    """Mask of boxes that are 4 finite numbers with a positive width and height, shape (N,).
+
+    Any other box (NaN for "no box", w <= 0 or h <= 0, an infinite value)
+    is a failed frame in every metric: IoU 0, centre error infinite.
+    """
+    with np.errstate(invalid="ignore"):
+        return np.all(np.isfinite(boxes), axis=1) & (boxes[:, 2] > 0) & (boxes[:, 3] > 0)
 
 
 def center_errors(boxes: np.ndarray, gt: np.ndarray) -> np.ndarray:
-    """Centre distance in px, shape (N,); inf where a box is not finite.
+    """Centre distance in px, shape (N,); inf where either box is not valid (:func:`valid_boxes`).
 
     Centres are x + (w-1)/2, y + (h-1)/2, as the OTB toolkit computes them.
+    A degenerate box (w <= 0 or h <= 0) has no centre: it would otherwise
+    earn precision with a box of no area.
     """
-    cb = boxes[:, :2] + (boxes[:, 2:] - 1) / 2
-    cg = gt[:, :2] + (gt[:, 2:] - 1) / 2
-    err = np.hypot(cb[:, 0] - cg[:, 0], cb[:, 1] - cg[:, 1])
-    return np.where(np.isfinite(err), err, np.inf)
+    with np.errstate(invalid="ignore"):
+        cb = boxes[:, :2] + (boxes[:, 2:] - 1) / 2
+        cg = gt[:, :2] + (gt[:, 2:] - 1) / 2
+        err = np.hypot(cb[:, 0] - cg[:, 0], cb[:, 1] - cg[:, 1])
+    return np.where(np.isfinite(err) & valid_boxes(boxes) & valid_boxes(gt), err, np.inf)
 
 
 def overlaps(boxes: np.ndarray, gt: np.ndarray) -> np.ndarray:
@@ -39,8 +52,8 @@ def overlaps(boxes: np.ndarray, gt: np.ndarray) -> np.ndarray:
     Returns
     -------
     ndarray, shape (N,)
-        The IoU, 0 to 1 (within rounding); 0 (never -0) where a box is not
-        finite or the union is empty (boxes of no or negative size).
+        The IoU, 0 to 1 (within rounding); 0 (never -0) where either box is
+        not valid (:func:`valid_boxes`: not finite, or of no or negative size).
     """
     # a box with an infinite side makes inf - inf below: its IoU is 0, without a warning
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -52,7 +65,7 @@ def overlaps(boxes: np.ndarray, gt: np.ndarray) -> np.ndarray:
         union = boxes[:, 2] * boxes[:, 3] + gt[:, 2] * gt[:, 3] - inter
         iou = inter / union
     # a negative union (negative sizes) has no intersection: 0, not the -0 of 0 / union
-    return np.where(np.isfinite(iou) & (union > 0), iou, 0.0)
+    return np.where(np.isfinite(iou) & (union > 0) & valid_boxes(boxes) & valid_boxes(gt), iou, 0.0)
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import TrackerInputError
+from ..errors import MalformedResult, TrackerFailed
+from ..result import checked_result
 from ..specs import build as build_tracker
 from ..specs import classify as classify_tracker
 from .dataset import Sequence, valid_box_mask
@@ -28,16 +29,22 @@ class TrackerRun:
     scores : ndarray, shape (N,), float64
         Per-frame confidence (PSRM for the CPCF family; NaN on frame 0).
     frame_seconds : ndarray, shape (N,), float64
-        Tracker wall time per frame, initialisation included.
+        Tracker wall time per frame, initialisation included (NaN from a failure on).
+    failure : TrackerFailed or None
+        Why the tracker stopped early (its ``frame`` is the index into the
+        frames given); its boxes are NaN from that frame on, failed frames in
+        every metric.
     """
 
     boxes: np.ndarray
     scores: np.ndarray
     frame_seconds: np.ndarray
+    failure: TrackerFailed | None = None
 
     @property
     def fps(self) -> float:
-        return float(len(self.frame_seconds) / self.frame_seconds.sum())
+        done = self.frame_seconds[np.isfinite(self.frame_seconds)]
+        return float(len(done) / done.sum()) if done.size and done.sum() > 0 else float("nan")
 
 
 def first_valid_box(gt: np.ndarray) -> int:
@@ -48,8 +55,14 @@ def first_valid_box(gt: np.ndarray) -> int:
     return int(ok[0])
 
 
-def run_tracker(tracker, frames: list[np.ndarray], init_box, progress=None, on_frame=None) -> TrackerRun:
+def run_tracker(tracker, frames: list[np.ndarray], init_box, progress=None, on_frame=None,
+                name: str | None = None) -> TrackerRun:
     """Track ``frames`` from ``init_box``; only tracker calls are timed.
+
+    Whatever the tracker's code does wrong (raises, returns something that is
+    not a ``TrackResult`` with 4 numbers, its process dies or hangs) ends the
+    pass there: the run comes back with ``failure`` set and NaN boxes from
+    that frame on, which every metric counts as failed frames.
 
     Parameters
     ----------
@@ -62,19 +75,32 @@ def run_tracker(tracker, frames: list[np.ndarray], init_box, progress=None, on_f
         Called with 1 after each frame.
     on_frame : callable(int, TrackResult), optional
         Observer of each result (used for logging).
+    name : str, optional
+        The tracker's spec, for the failure's message.
     """
     n = len(frames)
-    boxes = np.empty((n, 4))
-    scores = np.empty(n)
-    seconds = np.empty(n)
+    boxes = np.full((n, 4), np.nan)
+    scores = np.full(n, np.nan)
+    seconds = np.full(n, np.nan)
     clock = time.perf_counter
+    name = name or str(getattr(tracker, "name", type(tracker).__name__))
     for i, frame in enumerate(frames):
         t0 = clock()
+        method = "initialize" if i == 0 else "update"
         try:
             result = tracker.initialize(frame, init_box) if i == 0 else tracker.update(frame)
-        except TrackerInputError as exc:
-            exc.frame_index = i  # the caller knows which file frame i is
-            raise
+            result = checked_result(result, method)
+        except Exception as exc:  # noqa: BLE001 - the tracker's failure, counted against it
+            if isinstance(exc, (TrackerFailed, MalformedResult)):
+                reason = getattr(exc, "reason", None) or str(exc)
+            else:
+                text = str(exc).strip().splitlines()
+                reason = f"{method} raised {type(exc).__name__}" + (f": {text[0]}" if text and text[0] else "")
+            failure = TrackerFailed(f"tracker {name!r} failed on frame {i}: {reason}", tracker=name, frame=i,
+                                    reason=reason)
+            if progress is not None:
+                progress(n - i)
+            return TrackerRun(boxes=boxes, scores=scores, frame_seconds=seconds, failure=failure)
         seconds[i] = clock() - t0
         boxes[i] = result.box
         scores[i] = result.score
@@ -91,6 +117,11 @@ def write_boxes(path: Path, boxes: np.ndarray) -> None:
     tmp = path.with_suffix(path.suffix + ".tmp")
     np.savetxt(tmp, boxes, fmt="%.3f", delimiter=",")
     os.replace(tmp, path)
+
+
+def _median_ms(seconds: np.ndarray) -> float:
+    done = seconds[np.isfinite(seconds)]
+    return float(1e3 * np.median(done)) if done.size else float("nan")
 
 
 def _mean(values) -> float:
@@ -113,6 +144,10 @@ def run_benchmark(sequences: list[Sequence], tracker_names: list[str], out_dir: 
     ``<tracker>/<seq>.txt`` (boxes; ``<tracker>`` is the spec as one path
     component, :attr:`tracker.specs.TrackerSource.slug`), ``<tracker>/<seq>_scores.txt``,
     ``metrics.json``, ``timing.json`` and the precision/success plots.
+    A tracker that fails on a sequence (:func:`run_tracker`) is scored there
+    with the frames from its failure on as failures, its ``failures`` list in
+    ``metrics.json`` says where and why, and it goes on with the next
+    sequence (a fresh ``initialize``); the other trackers are unaffected.
     Results are written as each sequence finishes, so an interrupted run
     keeps what it produced.
 
@@ -167,11 +202,15 @@ def run_benchmark(sequences: list[Sequence], tracker_names: list[str], out_dir: 
                     tracker.diagnostics = True
             try:
                 run = run_tracker(tracker, frames[start:], seq.ground_truth[start], progress=bar.update,
-                                  on_frame=on_frame)
-            except TrackerInputError as exc:
-                raise seq.context_error(start + getattr(exc, "frame_index", 0), exc, tracker=name) from None
+                                  on_frame=on_frame, name=name)
             finally:
                 bar.close()
+            if run.failure is not None:  # the rest of the sequence counts as failed frames; the bench goes on
+                frame = start + run.failure.frame
+                where = f"{seq.where(frame)}: tracker {name}"
+                metrics[name].setdefault("failures", []).append(
+                    {"sequence": seq.name, "frame": frame, "reason": run.failure.reason, "where": where})
+                log(f"{name:>14s} {seq.name:>14s}  FAILED on frame {frame}: {run.failure.reason}")
             boxes = np.full((len(frames), 4), np.nan)
             boxes[start:] = run.boxes
             track_scores = np.full(len(frames), np.nan)
@@ -185,7 +224,7 @@ def run_benchmark(sequences: list[Sequence], tracker_names: list[str], out_dir: 
             metrics[name]["sequences"][seq.name] = {
                 "precision": sc.precision, "auc": sc.auc, "fps": run.fps, "frames": sc.frames}
             timing["tracker_fps"][name][seq.name] = {
-                "fps": run.fps, "median_frame_ms": float(1e3 * np.median(run.frame_seconds))}
+                "fps": run.fps, "median_frame_ms": _median_ms(run.frame_seconds)}
             log(f"{name:>14s} {seq.name:>14s}  precision {sc.precision:.3f}  auc {sc.auc:.3f}  "
                 f"fps {run.fps:6.1f}  features {'+'.join(metrics[name]['features'])}")
         log(f"{'decode':>14s} {seq.name:>14s}  {timing['decode'][seq.name]['ms_per_frame']:.1f} ms/frame (not timed as tracking)")

@@ -10,7 +10,8 @@ import time
 from pathlib import Path
 
 from sim.cli import EXIT_BAD_INPUT, CLIError
-from sim.commands.arguments import CN_TABLE_HELP, add_image_codec_option, add_set_option
+from sim.commands.arguments import (CN_TABLE_HELP, add_image_codec_option, add_set_option,
+                                    add_tracker_timeout_options, tracker_config_of)
 from sim.run_folder import claim_default_run_dir, prepare_run_folder
 from sim.signals import StopSignals
 
@@ -50,15 +51,16 @@ def register(subparsers) -> None:
                      help="the rerun log waits for its encoder instead of leaving out (and counting) the frames it "
                           "is behind on; the run may then slow down")
     run.add_argument("--cn-table", help=CN_TABLE_HELP)
+    add_tracker_timeout_options(run)
     run.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def _check_run_arguments(args: argparse.Namespace) -> None:
     from scenes.loader import MAX_DURATION_S
     from sim.seeds import MAX_SEED
-    from tracker.specs import resolve
+    from sim.loop.tracker_process import check_spec
 
-    resolve(args.tracker, allow_oracle=True)  # one line naming the spec and the reason, before anything is built
+    check_spec(args.tracker, allow_oracle=True)  # one line naming the spec and the reason, before anything is built
     if args.seed is not None and not 0 <= args.seed <= MAX_SEED:
         raise CLIError(f"--seed must be an integer in [0, 2**63-1], got {args.seed}")
     if args.duration is not None and not (math.isfinite(args.duration) and 0 < args.duration <= MAX_DURATION_S):
@@ -132,7 +134,8 @@ def _fly(args: argparse.Namespace, cfg, out: Path, rrd: Path | None, stop: StopS
     """Build the loop, run it and write the summary into the prepared folder ``out``; returns the exit code."""
     from sim.loop.runner import ClosedLoop, RunOptions
 
-    options = RunOptions(tracker=args.tracker, duration_s=args.duration, cn_table=args.cn_table or "auto")
+    options = RunOptions(tracker=args.tracker, duration_s=args.duration, cn_table=args.cn_table or "auto",
+                         tracker_config=tracker_config_of(args))
     with contextlib.ExitStack() as serving:
         connect = args.connect
         if args.serve_web:  # the rerun executable serves it, bound to --bind (the SDK's server takes no address)
@@ -147,6 +150,7 @@ def _fly(args: argparse.Namespace, cfg, out: Path, rrd: Path | None, stop: StopS
         try:
             # the loop appends each finished frame to frames.csv: a killed run keeps them
             loop = ClosedLoop(cfg, options, frames_csv=out / "frames.csv")
+            loop.scene_source = str(scene_path)  # a scene that starts with no target in view names its file
         except KeyboardInterrupt:
             print("uavtrack run: interrupted while building the scene; nothing was simulated", file=sys.stderr)
             return stop.exit_code
@@ -162,7 +166,6 @@ def _fly_observed(args, cfg, out: Path, loop, rrd: Path | None, connect: str | N
     from scenes.loader import scene_file
     from sim.loop.runner import write_summary
     from sim.rerun.rrd_file import LogWriteError
-    from tracker.errors import TrackerInputError
 
     source = scene_file(scene_path)  # the file's path and digest, read before the flight (summary.json's scene_file)
     logger = None
@@ -174,23 +177,14 @@ def _fly_observed(args, cfg, out: Path, loop, rrd: Path | None, connect: str | N
                                              RerunLogOptions(video=VideoOptions(codec=args.image_codec, **never_drop)))
     duration = args.duration if args.duration is not None else cfg.duration_s
     n_frames = int(round(duration * cfg.rates.camera_hz))
-    done = 0
     with tqdm(total=n_frames, desc=f"{cfg.name} {args.tracker}", unit="fr", disable=args.quiet) as bar:
         def progress(rec, wall):
-            nonlocal done
-            done = len(rec)
             bar.update(1)
             if len(rec) % 15 == 0:
                 bar.set_postfix(rtf=f"{len(rec) / cfg.rates.camera_hz / max(wall, 1e-9):.2f}",
                                 in_frame=f"{rec.in_frame_ratio:.3f}")
-        try:
+        try:  # a tracker's failure ends the run as record.error (TrackerFailed: ...), with its summary
             record = loop.run(progress=progress)
-        except TrackerInputError as exc:
-            frame = getattr(exc, "frame", done)
-            hint = " (the tracker starts from the projected ground truth: is the target in view at t = 0?)" \
-                if frame == 0 else ""
-            raise CLIError(f"{scene_path}: frame {frame} (t = {frame / cfg.rates.camera_hz:.3f} s): "
-                           f"tracker {args.tracker}: {exc}{hint}") from None
         except LogWriteError as exc:  # the log's disk is full: the run ends there, with its summary
             record = loop.record
             record.error = f"{exc.filename}: {exc.strerror}"

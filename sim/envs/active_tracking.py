@@ -33,7 +33,7 @@ from ..loop.frame_row import row_values
 from ..loop.onboard import OnboardTimeline
 from ..loop.oracle import Oracle
 from ..loop.runner import frame_row, platform_of
-from ..loop.tracker_process import InlineTracker
+from ..loop.tracker_process import InlineTracker, TrackerProcess, TrackerProcessConfig
 from ..seeds import MAX_SEED
 from ..sensors.camera import Intrinsics, check_gl, intrinsics_of
 from ..sensors.capture import Capture
@@ -50,15 +50,34 @@ WALL_TIME_COLUMNS = ("render_ms", "truth_ms", "track_ms", "control_ms")
 _NAN2, _NAN3 = np.full(2, math.nan), np.full(3, math.nan)
 
 
-def build_tracker(spec: str | None, cn_table="auto") -> InlineTracker | Oracle | None:
-    """The tracker seam for ``spec``: None, ``"oracle"`` (the ground truth, its own seam) or any tracker spec."""
+def build_tracker(spec: str | None, cn_table="auto", frame_shape: tuple[int, ...] | None = None,
+                  config: TrackerProcessConfig = TrackerProcessConfig(synchronous=True)
+                  ) -> InlineTracker | TrackerProcess | Oracle | None:
+    """The tracker seam for ``spec``: None, ``"oracle"`` (the ground truth, its own seam) or any tracker spec.
+
+    A built-in runs in this process; a user's tracker (an entry point or a
+    module spec) in a synchronous process of its own for frames of
+    ``frame_shape`` (H, W, 3), so nothing of the environment (its truth
+    included) is in its reach.
+    """
     if spec is None:
         return None
     if spec == "oracle":
         return Oracle()
-    from tracker.specs import build
+    from tracker.specs import build, classify, is_isolated
 
-    return InlineTracker(build(spec, cn_table=cn_table), spec=spec)
+    source = classify(spec)
+    if is_isolated(source):
+        if frame_shape is None:
+            raise ValueError(f"tracker {spec!r} runs in a process of its own, which needs the frame shape")
+        process = TrackerProcess(spec, frame_shape, replace(config, synchronous=True), cn_table=cn_table)
+        try:
+            process.wait_ready()
+        except BaseException:
+            process.close()
+            raise
+        return process
+    return InlineTracker(build(source, cn_table=cn_table), spec=spec)
 
 
 def _checked_action(action) -> np.ndarray:
@@ -177,10 +196,11 @@ class ActiveTrackingEnv(gymnasium.Env):
             raise ValueError(f"obs_size {width}x{height} exceeds the scene's off-screen buffer {buffer_w}x{buffer_h} "
                              "(its camera.width x camera.height): ask for a smaller obs_size or a larger camera")
         if tracker is not None:
-            from tracker.specs import TrackerSpecError, resolve
+            from sim.loop.tracker_process import check_spec
+            from tracker.specs import TrackerSpecError
 
             try:
-                resolve(tracker, allow_oracle=True)
+                check_spec(tracker, allow_oracle=True)  # a user's module is imported in a process of its own only
             except TrackerSpecError as exc:
                 raise ValueError(str(exc)) from None
         if not (math.isfinite(lost_after_s) and lost_after_s > 0):
@@ -270,7 +290,7 @@ class ActiveTrackingEnv(gymnasium.Env):
         self._parts.append(self._truth)
         captures = [self._obs_capture] + ([self._frame_capture] if self._frame_capture is not None else [])
         self.interval = FrameInterval(w, captures, self._truth, strike=StrikeCheck.of_world(w, ground=False))
-        self._tracking = build_tracker(self.tracker, self.cn_table)
+        self._tracking = build_tracker(self.tracker, self.cn_table, (K.height, K.width, 3))
         if self._tracking is not None:
             self._parts.append(self._tracking)
         self.platform, self.airspace = platform_of(w, K), airspace_of_town(w.town)

@@ -20,7 +20,8 @@ import statistics
 from scenes.config import SceneConfig
 from tracker.errors import TrackerInputError
 from tracker.specs import build as build_tracker
-from tracker.specs import resolve as resolve_tracker
+from tracker.specs import classify as classify_tracker
+from tracker.specs import is_isolated
 
 from ..sensors.camera import check_gl, intrinsics_of
 from ..sensors.capture import Capture
@@ -28,7 +29,7 @@ from ..sensors.truth import GroundTruth
 from ..world import World
 from .frame_interval import vehicle_state
 from .oracle import Oracle
-from .tracker_process import InlineTracker
+from .tracker_process import InlineTracker, TrackerProcess, TrackerProcessConfig
 
 
 def calibrate_cost_ms(cfg: SceneConfig, tracker: str, cn_table="auto") -> float:
@@ -52,7 +53,7 @@ def calibrate_cost_ms(cfg: SceneConfig, tracker: str, cn_table="auto") -> float:
         The tracker refused a frame (``frame`` names it); the flight would fail the same way.
     """
     o = cfg.onboard
-    source = resolve_tracker(tracker, allow_oracle=True)
+    source = classify_tracker(tracker, allow_oracle=True)  # a user's module is imported in its own process only
     world = World(cfg)
     world.record_camera = False
     K = intrinsics_of(cfg)
@@ -65,8 +66,17 @@ def calibrate_cost_ms(cfg: SceneConfig, tracker: str, cn_table="auto") -> float:
                             visibility=cfg.truth.visibility)
         parts.append(truth)
         oracle = source.kind == "oracle"
-        seam = Oracle() if oracle else InlineTracker(build_tracker(source, cn_table=cn_table), spec=tracker)
-        parts.append(seam)
+        if oracle:
+            seam = Oracle()
+        elif is_isolated(source):
+            seam = TrackerProcess(tracker, (K.height, K.width, 3), TrackerProcessConfig(synchronous=True),
+                                  cn_table=cn_table)
+            parts.append(seam)
+            seam.wait_ready()
+        else:
+            seam = InlineTracker(build_tracker(source, cn_table=cn_table), spec=tracker)
+        if not parts or parts[-1] is not seam:
+            parts.append(seam)
         times: list[float] = []
         for k in range(1 + o.calibration_warmup + o.calibration_frames):
             t = k / cfg.rates.camera_hz

@@ -7,7 +7,7 @@ import math
 import os
 import platform
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import cv2
@@ -16,13 +16,14 @@ import numpy as np
 from controllers.chase import standoff_error
 from controllers.flight_stack import FlightStack, Measurement, Platform, VehicleState
 from scenes.config import SceneConfig
-from tracker.errors import TrackerInputError
+from tracker.errors import TrackerFailed
 from tracker.specs import build as build_tracker
-from tracker.specs import resolve as resolve_tracker
+from tracker.specs import classify as classify_tracker
+from tracker.specs import is_isolated
 
 from ..sensors.camera import check_gl, intrinsics_of
 from ..sensors.capture import Capture
-from ..sensors.truth import GroundTruth
+from ..sensors.truth import GroundTruth, initial_box
 from ..world import SimulationDiverged, VehicleStruck, World
 from ..world.airspace import airspace_of_town
 from ..world.strike import StrikeCheck
@@ -33,7 +34,7 @@ from .latency import LatencyQueue
 from .onboard import OnboardTimeline
 from .oracle import Oracle
 from .record import RecordWriteError, RunRecord
-from .tracker_process import InlineTracker, TrackerProcess
+from .tracker_process import InlineTracker, SeamError, TrackerProcess, TrackerProcessConfig, tracker_failure
 
 _MUJOCO_TO_RDF = np.diag([1.0, -1.0, -1.0])  # MuJoCo camera axes (x right, y up, z back) -> FrameRow's (x right, y down, z fwd)
 
@@ -47,6 +48,8 @@ class RunOptions:
     cn_table: object = "auto"  # Color Names table for CPCF-family trackers
     tracker_process: bool = True  # track in a second process while the next frame renders (latency >= 1 frame)
     strike_check: bool = True  # a vehicle that enters a solid ends the run as a crash (off: solids are ghosts)
+    # how a tracker process runs (time-outs of initialize and update); a user's tracker always has one
+    tracker_config: TrackerProcessConfig = TrackerProcessConfig()
 
 
 @dataclass
@@ -150,12 +153,16 @@ class ClosedLoop:
                  frames_csv: Path | None = None) -> None:
         self.cfg, self.options, self.observer, self.frames_csv = cfg, options, observer, frames_csv
         r = cfg.rates
-        self.source = source = resolve_tracker(options.tracker, allow_oracle=True)  # a bad spec fails here, first
+        # a bad spec fails here, first; a user's module is imported in its own process only
+        self.source = source = classify_tracker(options.tracker, allow_oracle=True)
+        self.scene_source = cfg.name  # what an error about the scene names (the CLI sets the scene file)
         pipelined = (options.tracker_process and source.kind != "oracle" and cfg.onboard.timing == "fixed"
                      and cfg.latency_control_steps >= r.control_hz // r.camera_hz)
-        # the child imports and warms its tracker up while the world builds
+        # A user's tracker never runs here: without pipelining its process is synchronous (the loop waits while it
+        # tracks, so a worker filling a core never has two busy processes). The child warms up while the world builds.
         process = TrackerProcess(options.tracker, (cfg.camera.height, cfg.camera.width, 3),
-                                 cn_table=options.cn_table) if pipelined else None
+                                 replace(options.tracker_config, synchronous=not pipelined),
+                                 cn_table=options.cn_table) if pipelined or is_isolated(source) else None
         try:
             self._build(cfg, options, process, source)
         except BaseException:
@@ -243,6 +250,9 @@ class ClosedLoop:
         except RecordWriteError as exc:  # a full disk ends the run; the rows written so far are kept
             rec.error = f"{exc.filename}: {exc.strerror or exc} (after {len(rec)} frames)"
             self._unfinished = []  # their rows cannot be written either
+        except TrackerFailed as exc:  # the tracker's own failure ends the run and counts against it
+            rec.error = f"TrackerFailed: {exc}"
+            self._unfinished = []  # the failing frame and the one captured after it have no result: not flown
         except KeyboardInterrupt:
             rec.error = "interrupted"
         finally:
@@ -268,11 +278,14 @@ class ClosedLoop:
     def _submit(self, ex: _Exposure) -> None:
         if not self._onboard.takes(ex.t):
             return  # the onboard computer is still busy with an earlier frame: this one is never tracked
-        init_box = ex.truth.box if ex.k == 0 else None
+        init_box = initial_box(ex.truth, self.scene_source) if ex.k == 0 else None
         if self.oracle is not None:
             self.oracle.submit(ex.k, self.capture.bgr, init_box, truth_box=ex.truth.box)
         else:
-            self.tracking.submit(ex.k, self.capture.bgr, init_box)
+            try:  # a synchronous tracker process answers here; a dead one is found here
+                self.tracking.submit(ex.k, self.capture.bgr, init_box)
+            except TrackerFailed as exc:
+                raise tracker_failure(self.options.tracker, ex.k, exc, init=ex.k == 0, t=ex.t) from exc
         ex.submitted = True
 
     def _collect(self, ex: _Exposure) -> None:
@@ -282,9 +295,10 @@ class ClosedLoop:
             return
         try:
             ex.result, ex.track_s = self.tracking.collect()
-        except TrackerInputError as exc:
-            exc.frame = ex.k  # the frame it failed on: later frames may already be captured
+        except SeamError:  # the loop's own misuse of its seam: a fault of the testbed
             raise
+        except Exception as exc:  # noqa: BLE001 - whatever the tracker's code did is the tracker's failure
+            raise tracker_failure(self.options.tracker, ex.k, exc, init=ex.k == 0, t=ex.t) from exc
         dt_ctrl = 1.0 / self.cfg.rates.control_hz
         step = self._onboard.arrival_step(ex.k, ex.t, ex.track_s)
         self._queue.push(step, Measurement(frame_time=ex.t, available_time=step * dt_ctrl,

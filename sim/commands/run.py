@@ -47,6 +47,9 @@ def register(subparsers) -> None:
     run.add_argument("--log-every-frame", action="store_true",
                      help="the rerun log waits for its encoder instead of leaving out (and counting) the frames it "
                           "is behind on; the run may then slow down")
+    run.add_argument("--log-scale", type=float, default=None, metavar="S",
+                     help="the rerun log's camera frames at S times the camera's size, in (0, 1] (default 0.5: "
+                          "320x240 for a 640x480 camera, at the camera's rate); 1 logs the full size")
     run.add_argument("--cn-table", help=CN_TABLE_HELP)
     run.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -71,6 +74,11 @@ def _check_run_arguments(args: argparse.Namespace) -> None:
         raise CLIError("--rrd and --no-rrd contradict each other")
     if args.log_every_frame and args.no_rrd and not (args.spawn or args.connect or args.serve_web):
         raise CLIError("--log-every-frame only applies with a rerun log (--no-rrd writes none)")
+    if args.log_scale is not None:
+        if not (math.isfinite(args.log_scale) and 0 < args.log_scale <= 1):
+            raise CLIError(f"--log-scale must be in (0, 1] (1: the camera's full size), got {args.log_scale}")
+        if args.no_rrd and not (args.spawn or args.connect or args.serve_web):
+            raise CLIError("--log-scale only applies with a rerun log (--no-rrd writes none)")
     if args.bind is not None:
         from sim.web_viewer import WebViewerError, check_bind
 
@@ -166,8 +174,10 @@ def _fly_observed(args, cfg, out: Path, loop, rrd: Path | None, connect: str | N
         from sim.rerun.loop_logger import RerunLogger, RerunLogOptions, RerunSinks, VideoOptions
 
         never_drop = {"max_wait_frames": math.inf} if args.log_every_frame else {}  # else the default drop policy
+        scale = {"image_scale": args.log_scale} if args.log_scale is not None else {}  # else the default size
         logger = loop.observer = RerunLogger(loop, RerunSinks(rrd_path=rrd, spawn=args.spawn, connect_url=connect),
-                                             RerunLogOptions(video=VideoOptions(codec=args.image_codec, **never_drop)))
+                                             RerunLogOptions(video=VideoOptions(codec=args.image_codec, **never_drop),
+                                                             **scale))
     duration = args.duration if args.duration is not None else cfg.duration_s
     n_frames = int(round(duration * cfg.rates.camera_hz))
     done = 0

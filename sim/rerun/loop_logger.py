@@ -16,10 +16,17 @@ has passed since the last flush (a slow run flushes every block, a fast one
 every few). A log cut by SIGKILL thus loses at most one block or one
 keyframe interval of wall time, whichever is longer: at most one keyframe
 interval (2 s) of simulated time when the run is no faster than real time.
+
+The camera frame is logged at ``image_scale`` of the camera's size (half by
+default: the encoder's cost goes with its pixels), under a Pinhole of the
+camera's intrinsics scaled to that size: the same rays, so the 3-D frustum
+is unchanged. The boxes are scaled likewise into the logged image's pixels
+(:func:`_boxes`); the plotted errors stay in camera pixels.
 """
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 import warnings
@@ -33,7 +40,7 @@ from sim.rerun.blueprint import loop_blueprint
 from sim.rerun.rrd_file import LogWriteError
 from sim.rerun.sinks import RerunLogError, RerunSinks, open_recording
 from sim.rerun.static_scene import log_static_geometry
-from sim.rerun.video import FrameEncoder, VideoOptions, VideoOptionsError, warn_fallback
+from sim.rerun.video import FrameEncoder, VideoOptions, VideoOptionsError, logged_size, warn_fallback
 from tracker.benchmark.metrics import center_errors, overlaps
 
 IMAGE_PLANE_M = 4.0  # distance of the image plane in the 3-D view's frustum, m
@@ -49,11 +56,14 @@ class RerunLogOptions:
     map_every: int = 3  # frames between tracker-map updates (10 Hz at 30 Hz: nobody reads them faster)
     trail_every: int = 10  # frames between trail points
     block_frames: int = 60  # frames of scalars, transforms and boxes sent as one columnar chunk (2 s at 30 Hz)
+    image_scale: float = 0.5  # logged camera frame size / the camera's, (0, 1]; 1: the full size (640x480 -> 320x240)
 
     def __post_init__(self) -> None:
         for name in ("map_every", "trail_every", "block_frames"):
             if getattr(self, name) < 1:
                 raise RerunLogError(f"{name}: must be >= 1, got {getattr(self, name)}")
+        if not (math.isfinite(self.image_scale) and 0 < self.image_scale <= 1):
+            raise RerunLogError(f"image_scale: must be in (0, 1], got {self.image_scale}")
 
 
 def _quat_xyzw(rot: np.ndarray) -> np.ndarray:
@@ -107,14 +117,18 @@ def _transforms(block: np.ndarray):
     return rr.Transform3D.columns(translation=block[:, :3], quaternion=block[:, 3:7])
 
 
-def _boxes(block: np.ndarray):
-    """Rows of 1-based (x, y, w, h); a NaN row is an empty batch at that frame (the box disappears)."""
+def _boxes(block: np.ndarray, scale: tuple[float, float] = (1.0, 1.0)):
+    """Rows of 1-based (x, y, w, h) in camera pixels, logged in the logged image's pixels (times ``scale`` (sx, sy)).
+
+    A NaN row is an empty batch at that frame (the box disappears).
+    """
     import rerun as rr
 
     ok = np.isfinite(block).all(axis=1)
     box = block[ok]
-    half = 0.5 * box[:, 2:4]
-    return rr.Boxes2D.columns(centers=box[:, :2] - 1.0 + half, half_sizes=half).partition(ok.astype(np.int32))
+    s = np.asarray(scale, float)
+    half = 0.5 * box[:, 2:4] * s
+    return rr.Boxes2D.columns(centers=(box[:, :2] - 1.0) * s + half, half_sizes=half).partition(ok.astype(np.int32))
 
 
 def _center_errors(block: np.ndarray):
@@ -163,6 +177,11 @@ class RerunLogger:
         self._fps = cfg.rates.camera_hz
         self._sinks = sinks
         self._tracker_name = loop.options.tracker
+        # the frame as logged: its size, and the intrinsics of that size (the same rays as the camera's)
+        self.image_size = logged_size(self.K.width, self.K.height, options.image_scale)
+        self.image_K = self.K.scaled(*self.image_size)
+        box_scale = (self.image_size[0] / self.K.width, self.image_size[1] / self.K.height)
+        boxes = functools.partial(_boxes, scale=box_scale)
         uav_start = loop.world.uav_position()
         self._recording = open_recording("uavtrack", sinks, lambda: loop_blueprint(uav_start=uav_start),
                                          recording_id=f"{cfg.name}-{loop.options.tracker}-{cfg.seed}")
@@ -175,8 +194,8 @@ class RerunLogger:
             ("uav", paths.UAV, 7, _transforms),
             ("camera", paths.CAMERA, 7, _transforms),
             ("target", paths.TARGET, 7, _transforms),
-            ("truth", paths.TRUTH_BOX, 4, _boxes),
-            ("track", paths.TRACK_BOX, 4, _boxes),
+            ("truth", paths.TRUTH_BOX, 4, boxes),
+            ("track", paths.TRACK_BOX, 4, boxes),
             ("center_error", paths.CENTER_ERROR, 8, _center_errors),
             ("iou", paths.IOU, 8, _overlaps),
             ("psrm", paths.PSRM, 1, _scalars),
@@ -191,7 +210,7 @@ class RerunLogger:
         self._trail_prev: tuple[np.ndarray, np.ndarray] | None = None
         self._frames_seen = 0
         self._last_flush = time.monotonic()
-        self._encoder = FrameEncoder(self.rec, paths.IMAGE, (self.K.height, self.K.width, 3), self._fps,
+        self._encoder = FrameEncoder(self.rec, paths.IMAGE, (self.image_size[1], self.image_size[0], 3), self._fps,
                                      options.video)
         self.fallback = self._encoder.fallback
         warn_fallback(self.fallback)
@@ -201,10 +220,11 @@ class RerunLogger:
     def _log_static(self, loop) -> None:
         import rerun as rr
 
-        rec, w, K = self.rec, loop.world, self.K
+        rec, w, K = self.rec, loop.world, self.image_K
         rec.log(paths.WORLD, rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         log_static_geometry(rec, w.model, w.data, skip_root=w.uav_body)
-        # FrameRow.cam_rot has x right, y down, z forward: rerun's default RDF camera
+        # FrameRow.cam_rot has x right, y down, z forward: rerun's default RDF camera. The Pinhole is the logged
+        # frame's: the camera's intrinsics scaled to its size, so the image fills it and the boxes land on it.
         rec.log(paths.CAMERA, rr.Pinhole(focal_length=[K.fx, K.fy], principal_point=[K.cx, K.cy], width=K.width,
                                          height=K.height, camera_xyz=rr.ViewCoordinates.RDF,
                                          image_plane_distance=IMAGE_PLANE_M), static=True)
@@ -311,7 +331,8 @@ class RerunLogger:
         return self._encoder.cpu_s
 
     def report(self) -> dict:
-        """What the log holds, for the run's summary: path, codec (and why it fell back), frames logged and dropped.
+        """What the log holds, for the run's summary: path, codec (and why it fell back), the logged frame size
+        ``[w, h]`` px, frames logged and dropped.
 
         ``waits_for_encoder``: the loop waited for the encoder rather than drop
         a frame (``max_wait_frames`` infinite), so none was dropped.
@@ -319,6 +340,7 @@ class RerunLogger:
         enc = self._encoder
         path = self._sinks.rrd_path
         return {"path": str(path) if path is not None else None, "image_codec": enc.codec,
+                "image_size": list(self.image_size),
                 "requested_codec": self.opts.video.codec, "codec_fallback": self.fallback,
                 "frames": self._frames_seen, "frames_logged": enc.frames_logged, "frames_dropped": enc.frames_dropped,
                 "maps_dropped": enc.maps_dropped,

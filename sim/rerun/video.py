@@ -13,6 +13,9 @@ Both video encoders run in low-delay mode: one packet out per frame in, no
 frame reordering (rerun's ``VideoStream`` takes no B-frames), a keyframe each
 ``keyframe_s``. A live viewer sees each frame as it is made and seeking
 decodes at most one keyframe interval.
+
+The frames may be logged smaller than rendered (:func:`logged_size`,
+:func:`shrink`): the encoder's cost goes with the pixels it is given.
 """
 
 from __future__ import annotations
@@ -52,7 +55,7 @@ class VideoOptions:
     """How the camera frames are encoded, and how far the encoder may lag the loop."""
 
     codec: ImageCodec = "av1"  # "av1": VideoStream (SVT-AV1); "h264": VideoStream (x264); "jpeg": EncodedImage
-    av1_crf: int = 48  # SVT-AV1 constant rate factor, 1-63 (lower = better, larger); 48: a 60 s chase_car log < 12 MB
+    av1_crf: int = 40  # SVT-AV1 constant rate factor, 1-63 (lower = better, larger); 40: a 60 s 320x240 log ~9 MB
     av1_preset: int = 12  # SVT-AV1 speed preset, 0-13 (higher = faster, larger)
     h264_crf: int = 28  # x264 constant rate factor, 0-51
     jpeg_quality: int = 45  # 1-100; Huffman-optimised
@@ -77,6 +80,33 @@ class VideoOptions:
             raise VideoOptionsError(f"queue_frames: must be >= 1, got {self.queue_frames}")
         if not self.max_wait_frames >= 0:
             raise VideoOptionsError(f"max_wait_frames: must be >= 0, got {self.max_wait_frames}")
+
+
+def logged_size(width: int, height: int, scale: float) -> tuple[int, int]:
+    """The (width, height) a ``width`` x ``height`` frame is logged at for a size ``scale`` in (0, 1], px.
+
+    Both are even (4:2:0 chroma needs them) and at least 16 px (the video
+    encoders' floor); ``scale`` 1 keeps the frame's own size (an odd one is
+    then cropped by the encoder, as before).
+    """
+    if scale >= 1.0:
+        return width, height
+    return (max(16, 2 * round(width * scale / 2)), max(16, 2 * round(height * scale / 2)))
+
+
+def shrink(bgr: np.ndarray, size: tuple[int, int], dst: np.ndarray | None = None) -> np.ndarray:
+    """``bgr`` (H, W, 3) uint8 resized to ``size`` = (w, h) px by pixel-area averaging (the log's one filter).
+
+    Area averaging maps the frame's edges onto the smaller frame's edges, so
+    a point at camera pixel coordinate x lies at x * w / W in the result.
+    Written into ``dst`` (h, w, 3) uint8 when given.
+    """
+    if bgr.shape[1] == size[0] and bgr.shape[0] == size[1]:
+        if dst is None:
+            return bgr.copy()
+        np.copyto(dst, bgr)
+        return dst
+    return cv2.resize(bgr, size, dst=dst, interpolation=cv2.INTER_AREA)
 
 
 def jpeg_bytes(bgr: np.ndarray, quality: int, optimize: bool = False) -> bytes:
@@ -236,7 +266,8 @@ class FrameEncoder(threading.Thread):
     image_path : str
         Entity of the frames.
     shape : tuple of int
-        (H, W, 3) of the frames.
+        (H, W, 3) of the frames as logged; a frame of another size given to
+        :meth:`submit_image` is shrunk to it (:func:`shrink`).
     fps : float
         Frame rate, Hz.
     options : VideoOptions
@@ -276,13 +307,13 @@ class FrameEncoder(threading.Thread):
         return self.video.codec if self.video is not None else "jpeg"
 
     def submit_image(self, k: int, t: float, bgr: np.ndarray) -> bool:
-        """Queue frame ``k`` (copied); False when it was left out because the encoder is behind."""
+        """Queue frame ``k`` (copied, shrunk to the logged size); False when left out because the encoder is behind."""
         try:
             buf = self._free.get(timeout=self._wait_s) if math.isfinite(self._wait_s) else self._free.get()
         except queue.Empty:
             self.frames_dropped += 1
             return False
-        np.copyto(buf, bgr)
+        shrink(bgr, (self._shape[1], self._shape[0]), dst=buf)
         self._jobs.put(("image", k, t, buf))
         return True
 

@@ -116,6 +116,7 @@ def test_the_summary_says_what_the_log_holds(logged_run):
     assert log["frames"] == summary["frames"] == log["frames_logged"] and log["waits_for_encoder"] is True
     assert log["frames_dropped"] == 0 and log["maps_dropped"] == 0
     assert log["bytes"] == (logged_run / "run.rrd").stat().st_size and log["error"] is None
+    assert log["image_size"] == [320, 240]  # the default: half the 640x480 camera
     _, statics, _ = read_rrd(logged_run / "run.rrd")
     assert IMAGE in statics  # the VideoStream's codec, logged once
 
@@ -132,13 +133,68 @@ def test_one_image_per_frame_and_boxes_on_every_frame(logged_run):
     # maps thinned to every MAP_EVERY frames from the first response (none on the init frame), none left out
     every = RerunLogOptions().map_every
     assert frames["/tracker/response"] == list(range(1, n, every))
-    # one box per frame, in image pixels: the logged centre is the 1-based truth box's centre, 0-based
+    # one box per frame, in the logged image's pixels (half the camera's by default): the logged centre is the
+    # 1-based truth box's centre, 0-based, times the scale
     truth_csv = np.genfromtxt(logged_run / "frames.csv", delimiter=",", names=True)
     centres = read_column(rrd, f"{IMAGE}/truth", "centers")
     for k in (0, n // 2, n - 1):
         x, y, w, h = (truth_csv[c][k] for c in ("truth_x", "truth_y", "truth_w", "truth_h"))
         assert len(centres[k]) == 1
-        assert np.allclose(centres[k][0], [x - 1 + w / 2, y - 1 + h / 2], atol=1e-3)
+        assert np.allclose(centres[k][0], [0.5 * (x - 1 + w / 2), 0.5 * (y - 1 + h / 2)], atol=1e-3)
+
+
+def _static_component(path, entity, suffix):
+    """The value of the one static component of ``entity`` whose column name ends with ``suffix``."""
+    for chunk in rrc.RrdReader(str(path)).store().stream():
+        if chunk.entity_path == entity and chunk.is_static:
+            batch = chunk.to_record_batch()
+            names = [n for n in batch.schema.names if n.endswith(suffix)]
+            if names:
+                return batch.column(names[0]).to_pylist()[0]
+    raise AssertionError(f"{entity}: no static {suffix}")
+
+
+def test_default_log_is_half_size_and_its_boxes_land_on_the_truth(logged_run):
+    """The frame is logged at 320x240 under a Pinhole of the camera's intrinsics scaled to it; the boxes follow.
+
+    Under that geometry a camera-pixel point (u, v) lies at (u/2, v/2): the logged truth box's corners are the
+    frames.csv truth box's corners halved, and the Pinhole projects a camera ray to the same place.
+    """
+    from scenes.loader import load_scene
+    from sim.rerun.video_reader import read_logged_frames
+    from sim.sensors.camera import intrinsics_of
+
+    rrd = logged_run / "run.rrd"
+    K = intrinsics_of(load_scene("chase_car"))
+    assert (K.width, K.height) == (640, 480)
+    decoded = read_logged_frames(rrd, wanted={0, 45, 89})
+    assert all(img.shape == (240, 320, 3) for img in decoded.values())
+    resolution = _static_component(rrd, "/world/uav/gimbal/camera", "resolution")
+    assert resolution == [320.0, 240.0]
+    # rerun stores image_from_camera column-major
+    image_from_camera = np.asarray(_static_component(rrd, "/world/uav/gimbal/camera", "image_from_camera"),
+                                   float).reshape(3, 3).T
+    assert np.allclose(image_from_camera, np.diag([0.5, 0.5, 1.0]) @ K.K, rtol=1e-6)
+    # a ray through camera pixel (u, v) projects through the logged Pinhole to (u/2, v/2)
+    ray = np.linalg.solve(K.K, [123.4, 321.0, 1.0])
+    p = image_from_camera @ ray
+    assert np.allclose(p[:2] / p[2], [61.7, 160.5])
+    truth_csv = np.genfromtxt(logged_run / "frames.csv", delimiter=",", names=True)
+    centres = read_column(rrd, f"{IMAGE}/truth", "centers")
+    halves = read_column(rrd, f"{IMAGE}/truth", "half_sizes")
+    for k in range(len(truth_csv)):
+        x, y, w, h = (truth_csv[c][k] for c in ("truth_x", "truth_y", "truth_w", "truth_h"))
+        (cx, cy), (hw, hh) = centres[k][0], halves[k][0]
+        # the box's 0-based corners in camera pixels are (x - 1, y - 1) and (x - 1 + w, y - 1 + h)
+        assert np.allclose([cx - hw, cy - hh, cx + hw, cy + hh], 0.5 * np.array([x - 1, y - 1, x - 1 + w, y - 1 + h]),
+                           atol=1e-3), k
+    # the picture under the box is the rendered one shrunk with the log's filter: the target is where the box is
+    # (the target is the scene's most saturated thing; the logged box holds the saturated pixels' centroid)
+    for k, img in decoded.items():
+        hsv = cv2.cvtColor(img, cv2.COLOR_BGR2HSV)
+        ys, xs = np.nonzero(hsv[..., 1] > 150)
+        (cx, cy), (hw, hh) = centres[k][0], halves[k][0]
+        assert xs.size > 0 and abs(xs.mean() + 0.5 - cx) < hw and abs(ys.mean() + 0.5 - cy) < hh, k
 
 
 def test_trails_log_one_new_segment_at_a_time(logged_run):

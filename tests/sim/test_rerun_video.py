@@ -14,7 +14,7 @@ import pytest
 from benchmarks.logging_cost import psnr
 from sim.rerun import paths
 from sim.rerun.loop_logger import RerunLogger, RerunLogOptions, RerunSinks
-from sim.rerun.video import VideoOptions
+from sim.rerun.video import VideoOptions, shrink
 from sim.rerun.video_reader import read_logged_frames
 
 from .fake_loop import fake_loop, fake_row, small_scene_cfg
@@ -86,19 +86,24 @@ class _Keep:
 
 
 def test_default_av1_log_decodes_back_to_the_rendered_frames(tmp_path):
-    """Rendered frames of a real run, logged as AV1, decoded with PyAV: every frame, its size, a PSNR floor, in order."""
+    """Rendered frames of a real run, logged as AV1, decoded with PyAV: every frame, its size, a PSNR floor, in order.
+
+    The default log holds each frame at half the camera's size (640x480 -> 320x240); the decoded frames are
+    compared with the rendered ones shrunk to that size with the log's own filter.
+    """
     from scenes.loader import load_scene
     from sim.loop.observers import Tee
     from sim.loop.runner import ClosedLoop, RunOptions
 
-    cfg = load_scene("chase_car", {"camera.width": 320, "camera.height": 240})
+    cfg = load_scene("chase_car")
     loop = ClosedLoop(cfg, RunOptions(tracker="oracle", duration_s=1.5))
     keep = _Keep()
     rrd = tmp_path / "run.rrd"
     logger = RerunLogger(loop, RerunSinks(rrd_path=rrd), RerunLogOptions(video=VideoOptions(max_wait_frames=NEVER_DROP)))
     loop.observer = Tee(logger, keep)
     n = len(loop.run())
-    assert logger.report()["image_codec"] == "av1"
+    assert logger.report()["image_codec"] == "av1" and logger.report()["image_size"] == [320, 240]
+    keep.frames = {k: shrink(bgr, (320, 240)) for k, bgr in keep.frames.items()}
     decoded = read_logged_frames(rrd)
     assert sorted(decoded) == list(range(n)) == sorted(keep.frames)
     assert all(img.shape == (240, 320, 3) and img.dtype == np.uint8 for img in decoded.values())

@@ -150,7 +150,7 @@ def _static_component(path, entity, suffix):
             batch = chunk.to_record_batch()
             names = [n for n in batch.schema.names if n.endswith(suffix)]
             if names:
-                return batch.column(names[0]).to_pylist()[0]
+                return batch.column(names[0]).to_pylist()[0][0]  # the first row's one instance
     raise AssertionError(f"{entity}: no static {suffix}")
 
 
@@ -188,13 +188,21 @@ def test_default_log_is_half_size_and_its_boxes_land_on_the_truth(logged_run):
         # the box's 0-based corners in camera pixels are (x - 1, y - 1) and (x - 1 + w, y - 1 + h)
         assert np.allclose([cx - hw, cy - hh, cx + hw, cy + hh], 0.5 * np.array([x - 1, y - 1, x - 1 + w, y - 1 + h]),
                            atol=1e-3), k
-    # the picture under the box is the rendered one shrunk with the log's filter: the target is where the box is
-    # (the target is the scene's most saturated thing; the logged box holds the saturated pixels' centroid)
+    # and the picture agrees: the red car fills most of the logged truth box in the decoded 320x240 frame, and
+    # the boxes one box-size left, right, above and below hold almost none of it (measured 0.60-0.69 against
+    # <= 0.01; boxes left in camera pixels would sit at twice these coordinates, off the car)
     for k, img in decoded.items():
-        hsv = cv2.cvtColor(img, cv2.COLOR_BGR2HSV)
-        ys, xs = np.nonzero(hsv[..., 1] > 150)
+        bgr = img.astype(int)
+        red = (bgr[..., 2] > 1.6 * bgr[..., 1]) & (bgr[..., 2] > 1.6 * bgr[..., 0]) & (bgr[..., 2] > 60)
         (cx, cy), (hw, hh) = centres[k][0], halves[k][0]
-        assert xs.size > 0 and abs(xs.mean() + 0.5 - cx) < hw and abs(ys.mean() + 0.5 - cy) < hh, k
+
+        def red_share(dx, dy):
+            x0, y0 = max(0, round(cx - hw + dx)), max(0, round(cy - hh + dy))
+            window = red[y0:max(y0, round(cy + hh + dy)), x0:max(x0, round(cx + hw + dx))]
+            return window.mean() if window.size else 0.0
+
+        assert red_share(0, 0) > 0.45, k
+        assert max(red_share(dx, dy) for dx, dy in ((-2 * hw, 0), (2 * hw, 0), (0, -2 * hh), (0, 2 * hh))) < 0.1, k
 
 
 def test_trails_log_one_new_segment_at_a_time(logged_run):

@@ -108,8 +108,9 @@ def test_default_av1_log_decodes_back_to_the_rendered_frames(tmp_path):
     assert sorted(decoded) == list(range(n)) == sorted(keep.frames)
     assert all(img.shape == (240, 320, 3) and img.dtype == np.uint8 for img in decoded.values())
     scores = [psnr(decoded[k], keep.frames[k]) for k in range(n)]
-    # measured at 320x240 with the defaults (CRF 48, preset 12): median 28.7 dB, lowest 27.4 dB
-    assert np.median(scores) > 27.0 and min(scores) > 25.5, (np.median(scores), min(scores))
+    # measured with the defaults (640x480 logged at 320x240, CRF 40, preset 12): median 31.3 dB, lowest 30.2 dB;
+    # issue 25's floor for the log is a 30 dB median
+    assert np.median(scores) > 30.0 and min(scores) > 29.0, (np.median(scores), min(scores))
     # each sample is its own frame: where the view changes between frames by more than the codec's error,
     # the decoded frame is nearer its own rendered frame than either neighbour
     moving = [k for k in range(1, n - 1)

@@ -56,7 +56,7 @@ class RerunLogOptions:
     map_every: int = 3  # frames between tracker-map updates (10 Hz at 30 Hz: nobody reads them faster)
     trail_every: int = 10  # frames between trail points
     block_frames: int = 60  # frames of scalars, transforms and boxes sent as one columnar chunk (2 s at 30 Hz)
-    image_scale: float = 0.5  # logged camera frame size / the camera's, (0, 1]; 1: the full size (640x480 -> 320x240)
+    image_scale: float = 0.5  # logged camera frame size / the camera's, (0, 1]: 0.5 logs 640x480 as 320x240; 1: full size
 
     def __post_init__(self) -> None:
         for name in ("map_every", "trail_every", "block_frames"):

@@ -8,7 +8,8 @@ import sys
 from pathlib import Path
 
 from sim.cli import EXIT_BAD_INPUT, CLIError
-from sim.commands.arguments import CN_TABLE_HELP, add_image_codec_option, csv_list
+from sim.commands.arguments import (CN_TABLE_HELP, add_image_codec_option, add_tracker_timeout_options, csv_list,
+                                    tracker_config_of)
 from sim.run_folder import writable_folder
 
 NAME = "bench"
@@ -24,11 +25,12 @@ def register(subparsers) -> None:
     bench.add_argument("--out", default="bench_out", help="output folder (default ./bench_out)")
     bench.add_argument("--cn-table", help=CN_TABLE_HELP)
     bench.add_argument("--quiet", action="store_true", help="no progress bars")
+    add_tracker_timeout_options(bench)
     bench.add_argument("--rrd", help="also log frames, boxes, response maps and PSRM to this rerun file")
     add_image_codec_option(bench)
 
 
-def open_tracker(source, cn_table):
+def open_tracker(source, cn_table, config=None):
     """A tracker for the benchmark: a built-in in this process, a user's in a process of its own.
 
     The annotations are in this process's memory; a user's tracker
@@ -39,7 +41,8 @@ def open_tracker(source, cn_table):
     from tracker.specs import build, is_isolated
 
     if is_isolated(source):
-        tracker = ProcessTracker(source.spec, cn_table=cn_table)
+        tracker = ProcessTracker(source.spec, config, cn_table=cn_table) if config else \
+            ProcessTracker(source.spec, cn_table=cn_table)
         tracker.handshake  # noqa: B018 - builds it now: a tracker that cannot be built fails before any frame
         return tracker
     return build(source, cn_table=cn_table)
@@ -70,7 +73,8 @@ def run(args: argparse.Namespace) -> int:
 
         observer = BenchLogger(RerunSinks(rrd_path=Path(args.rrd)), args.trackers, VideoOptions(codec=args.image_codec))
     metrics = run_benchmark(sequences, args.trackers, out, cn_table=cn, show_progress=not args.quiet,
-                            title=Path(data).resolve().name, observer=observer, open_tracker=open_tracker)
+                            title=Path(data).resolve().name, observer=observer,
+                            open_tracker=lambda source, cn_table: open_tracker(source, cn_table, tracker_config_of(args)))
     print(f"\nmean over {len(sequences)} sequences (written to {out}):")
     for name, m in metrics.items():
         mean = m["mean"]

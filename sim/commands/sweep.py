@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from sim.cli import CLIError
+from sim.commands.arguments import add_tracker_timeout_options, tracker_config_of
 from sim.run_folder import safe_path_name, writable_folder
 
 NAME = "sweep"
@@ -27,6 +28,7 @@ def register(subparsers) -> None:
     sweep.add_argument("--no-reuse-builds", action="store_true",
                        help="build every run's world from scratch instead of reusing a worker's last build of the "
                             "same scene and seed (slower; results are identical)")
+    add_tracker_timeout_options(sweep)
     sweep.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
@@ -56,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
                 bar.refresh()
             records = run_sweep(sweep, out, workers=args.workers, ray_address=args.ray, progress=progress,
                                 retry_failed=args.retry_failed, tracking=args.tracking, stop=stop, check=False,
-                                reuse_builds=not args.no_reuse_builds)
+                                reuse_builds=not args.no_reuse_builds, tracker_config=tracker_config_of(args))
         report = write_report(sweep, records, out) if records else None
     failed = sum(1 for r in records if r.get("outcome") == "error")
     crashed = sum(1 for r in records if r.get("outcome") == "crashed")

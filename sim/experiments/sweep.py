@@ -294,7 +294,7 @@ def choose_tracking(tracking: Tracking, workers: int, ray: bool) -> bool:
     return not ray and 2 * max(1, workers) <= usable_cores()
 
 
-def execute(spec: RunSpec, tracker_process: bool = True, reuse_builds: bool = False) -> dict:
+def execute(spec: RunSpec, tracker_process: bool = True, reuse_builds: bool = False, tracker_config=None) -> dict:
     """Run one spec to completion and return its result record.
 
     A failing run is recorded, never raised: ``outcome`` is ``completed``,
@@ -309,6 +309,12 @@ def execute(spec: RunSpec, tracker_process: bool = True, reuse_builds: bool = Fa
     ends): runs are handed out seed by seed with the trackers innermost, so a
     worker's next run is mostly the same scene and seed with another tracker,
     and skips most of the build. The results are bit-identical.
+
+    ``tracker_config`` (a :class:`sim.loop.tracker_process.TrackerProcessConfig`)
+    sets the tracker process's time-outs. Every user's tracker has one, also
+    with ``tracker_process=False`` (a synchronous one), so a hanging
+    ``initialize`` or ``update`` ends its run as ``tracker_failed``; built-ins
+    tracked in the worker's own process are trusted not to hang.
     """
     import sim  # noqa: F401  (MUJOCO_GL before mujoco loads)
     from sim.loop.record import summarise
@@ -321,8 +327,10 @@ def execute(spec: RunSpec, tracker_process: bool = True, reuse_builds: bool = Fa
             "tracker": spec.tracker, "seed": spec.seed, "duration_s": spec.duration_s}
     try:
         cfg = load_scene(spec.base_scene, spec.overrides())
-        rec = ClosedLoop(cfg, RunOptions(tracker=spec.tracker, duration_s=spec.duration_s,
-                                         tracker_process=tracker_process)).run()
+        options = RunOptions(tracker=spec.tracker, duration_s=spec.duration_s, tracker_process=tracker_process)
+        if tracker_config is not None:
+            options = replace(options, tracker_config=tracker_config)
+        rec = ClosedLoop(cfg, options).run()
         if rec.error == INTERRUPTED:
             raise KeyboardInterrupt
         summary = summarise(rec)
@@ -449,7 +457,8 @@ def _died(spec: RunSpec, why: str) -> dict:
 
 def run_sweep(sweep: Sweep, out: Path, workers: int = 1, ray_address: str | None = None,
               progress=None, retry_failed: bool = False, tracking: Tracking = "auto",
-              stop: StopSignals | None = None, check: bool = True, reuse_builds: bool = True) -> list[dict]:
+              stop: StopSignals | None = None, check: bool = True, reuse_builds: bool = True,
+              tracker_config=None) -> list[dict]:
     """Run every pending run of ``sweep`` and write results; returns the records of the runs done.
 
     Parameters
@@ -473,6 +482,8 @@ def run_sweep(sweep: Sweep, out: Path, workers: int = 1, ray_address: str | None
         Build every tracker once before the first run (:func:`check_trackers`).
     reuse_builds : bool
         Let each worker reuse its last static world build (see :func:`execute`).
+    tracker_config : TrackerProcessConfig, optional
+        The tracker processes' time-outs (see :func:`execute`; default its defaults).
 
     Besides ``runs/`` this writes ``results.csv`` and ``summary.json`` (see
     :func:`write_sweep_summary`), also when the sweep is stopped: then they
@@ -501,7 +512,8 @@ def run_sweep(sweep: Sweep, out: Path, workers: int = 1, ray_address: str | None
         stop = StopSignals(second_interrupts=False).__enter__()
     try:
         with lock:
-            records = _run(sweep, out, workers, ray_address, progress, retry_failed, tracking, stop, reuse_builds)
+            records = _run(sweep, out, workers, ray_address, progress, retry_failed, tracking, stop, reuse_builds,
+                           tracker_config)
     finally:
         if own_stop:
             stop.__exit__(None, None, None)
@@ -511,7 +523,7 @@ def run_sweep(sweep: Sweep, out: Path, workers: int = 1, ray_address: str | None
 
 
 def _run(sweep: Sweep, out: Path, workers: int, ray_address: str | None, progress, retry_failed: bool,
-         tracking: Tracking, stop: StopSignals, reuse_builds: bool) -> list[dict]:
+         tracking: Tracking, stop: StopSignals, reuse_builds: bool, tracker_config=None) -> list[dict]:
     started = time.perf_counter()
     code = code_provenance()
     runs_dir = out / "runs"
@@ -547,7 +559,7 @@ def _run(sweep: Sweep, out: Path, workers: int, ray_address: str | None, progres
     tracker_process = choose_tracking(tracking, 1 if ray_address else workers, bool(ray_address))
     try:
         if ray_address:
-            _run_ray(ray_address, pending, finish, stop, tracker_process, reuse_builds)
+            _run_ray(ray_address, pending, finish, stop, tracker_process, reuse_builds, tracker_config)
         elif workers <= 1:
             from sim.world.model import cache_static_builds
 
@@ -558,7 +570,7 @@ def _run(sweep: Sweep, out: Path, workers: int, ray_address: str | None, progres
                         break
                     stop.interruptible = True
                     try:
-                        rec = execute(spec, tracker_process=tracker_process)
+                        rec = execute(spec, tracker_process=tracker_process, tracker_config=tracker_config)
                     except KeyboardInterrupt:
                         break
                     finally:
@@ -568,7 +580,8 @@ def _run(sweep: Sweep, out: Path, workers: int, ray_address: str | None, progres
                 cache_static_builds(previous)
         else:
             pool = WorkerPool(workers, f"{__name__}:execute", {"tracker_process": tracker_process,
-                                                                "reuse_builds": reuse_builds})
+                                                                "reuse_builds": reuse_builds,
+                                                                "tracker_config": tracker_config})
             pool.run(pending, on_result=lambda spec, rec: finish(rec),
                      on_death=lambda spec, why: finish(_died(spec, why)), stop=stop)
     finally:
@@ -588,9 +601,10 @@ def _run(sweep: Sweep, out: Path, workers: int, ray_address: str | None, progres
 
 
 def _run_ray(address: str, pending: list[RunSpec], finish, stop: StopSignals, tracker_process: bool,
-             reuse_builds: bool) -> None:
+             reuse_builds: bool, tracker_config=None) -> None:
     ray, remote, started = _ray_remote(address)
-    futures = {remote.remote(s, tracker_process=tracker_process, reuse_builds=reuse_builds): s for s in pending}
+    futures = {remote.remote(s, tracker_process=tracker_process, reuse_builds=reuse_builds,
+                             tracker_config=tracker_config): s for s in pending}
     remaining = list(futures)
     try:
         while remaining and not stop.requested:

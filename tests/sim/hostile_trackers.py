@@ -144,14 +144,22 @@ class RaisesMemoryError(_Dies):
         raise MemoryError("out of memory")
 
 
+def _hang() -> None:
+    """Sleep for an hour, first touching ``$HOSTILE_HANG_MARK`` (when set) so a test knows the hang began."""
+    mark = os.environ.get("HOSTILE_HANG_MARK")
+    if mark:
+        open(mark, "a").close()
+    time.sleep(3600)
+
+
 class HangsInInit(Frozen):
     def initialize(self, frame, box):
-        time.sleep(3600)
+        _hang()
 
 
 class HangsInUpdate(_Dies):
     def die(self):
-        time.sleep(3600)
+        _hang()
 
 
 def exits_at_build():

@@ -259,3 +259,105 @@ def test_check_tracker_refuses_a_tracker_that_exits_while_built_in_one_line(capf
     assert main(["check-tracker", f"{HOSTILE}:{attr}"]) == 2
     err = [ln for ln in capfd.readouterr().err.splitlines() if ln.strip()]
     assert len(err) == 1 and err[0].startswith("uavtrack check-tracker: error: ") and detail in err[0], err
+
+
+# ------------------------------------------------------------------------------------------------ 3. nothing hangs
+
+
+SHORT = {"init_timeout_s": 1.5, "update_timeout_s": 1.0}
+
+
+def test_the_default_time_outs_are_60_s_to_initialize_and_10_s_to_update():
+    from sim.loop.tracker_process import TrackerProcessConfig
+
+    default = TrackerProcessConfig()
+    assert (default.init_timeout_s, default.update_timeout_s) == (60.0, 10.0)
+    assert RunOptions().tracker_config == default
+    with pytest.raises(ValueError, match="update_timeout_s must be > 0"):
+        TrackerProcessConfig(update_timeout_s=0)
+
+
+@rendering
+@pytest.mark.parametrize("name,warm_up,frame,doing", [
+    ("HangsInInit", False, 0, "no answer within 1.5 s while tracking frame 0 (initialize)"),
+    ("HangsInUpdate", True, 5, "no answer within 1 s while tracking frame 5"),
+])
+def test_a_hanging_tracker_call_times_out_as_tracker_failed(name, warm_up, frame, doing):
+    import time
+
+    from sim.loop.tracker_process import TrackerProcessConfig
+
+    config = TrackerProcessConfig(warm_up=warm_up, **SHORT)
+    loop = ClosedLoop(load_scene("chase_car", TINY), RunOptions(tracker=f"{HOSTILE}:{name}", duration_s=0.5,
+                                                                tracker_config=config))
+    pid = loop.tracking.pid
+    t0 = time.monotonic()
+    rec = loop.run()
+    assert time.monotonic() - t0 < 15.0
+    assert rec.error.startswith(f"TrackerFailed: tracker '{HOSTILE}:{name}' failed on frame {frame} ") and doing in rec.error
+    assert len(rec) == frame
+    with pytest.raises(ProcessLookupError):
+        __import__("os").kill(pid, 0)  # the stuck child was ended, not left behind
+
+
+def test_a_hanging_warm_up_initialize_times_out_before_the_run():
+    from sim.loop.tracker_process import TrackerProcessConfig
+    from tracker.errors import TrackerFailed
+
+    with pytest.raises(TrackerFailed, match=r"no answer within 1.5 s while warm-up initialize"):
+        ClosedLoop(load_scene("chase_car", TINY), RunOptions(tracker=f"{HOSTILE}:HangsInInit", duration_s=0.5,
+                                                             tracker_config=TrackerProcessConfig(**SHORT)))
+
+
+@rendering
+def test_an_inline_sweep_times_out_a_hanging_update_and_counts_it_against_the_tracker(tmp_path):
+    from sim.experiments import stats
+    from sim.experiments.sweep import load_sweep, run_sweep
+    from sim.loop.tracker_process import TrackerProcessConfig
+
+    path = tmp_path / "s.toml"
+    path.write_text(f'base_scene = "chase_car"\ntrackers = ["{HOSTILE}:HangsInUpdate"]\nseeds = [1]\n'
+                    'duration_s = 0.5\n[[list]]\n"camera.width" = 160\n"camera.height" = 120\n'
+                    '"environment.texture_px" = 256\n')
+    (rec,) = run_sweep(load_sweep(path), tmp_path / "out", workers=1, tracking="inline",
+                       tracker_config=TrackerProcessConfig(**SHORT))
+    assert rec["outcome"] == stats.TRACKER_FAILED and "no answer within 1 s" in rec["error"]
+
+
+def test_check_tracker_times_out_a_hanging_update(capsys):
+    assert main(["check-tracker", f"{HOSTILE}:HangsInUpdate", "--no-spawn", "--update-timeout", "1"]) == 1
+    line = next(ln for ln in capsys.readouterr().out.splitlines() if ln.strip().startswith("interface"))
+    assert "FAIL" in line and "update on frame 5" in line and "no answer within 1 s" in line, line
+
+
+@rendering
+@pytest.mark.parametrize("name,sig,code", [("HangsInInit", "SIGTERM", 143), ("HangsInInit", "SIGINT", 130),
+                                           ("HangsInUpdate", "SIGTERM", 143)])
+def test_run_honours_a_stop_signal_within_5_s_while_its_tracker_hangs(tmp_path, name, sig, code):
+    """Today ``run`` ignores SIGTERM and SIGINT for the 300 s its child may take to start."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    mark = tmp_path / "hanging"
+    env = {**os.environ, "HOSTILE_HANG_MARK": str(mark)}
+    child = subprocess.Popen([sys.executable, "-m", "sim.cli", "run", "chase_car", "--tracker", f"{HOSTILE}:{name}",
+                              "--duration", "5", "--out", str(tmp_path / "run"), "--no-rrd", "--quiet",
+                              *[a for k, v in TINY.items() for a in ("--set", f"{k}={v}")]],
+                             env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not mark.exists():
+            assert child.poll() is None and time.monotonic() < deadline, child.communicate()
+            time.sleep(0.1)
+        t0 = time.monotonic()
+        child.send_signal(getattr(signal, sig))
+        _, err = child.communicate(timeout=30)
+        assert time.monotonic() - t0 < 5.0, err
+    finally:
+        if child.poll() is None:
+            child.kill()
+            child.wait()
+    assert child.returncode == code, err

@@ -570,7 +570,10 @@ def _run(sweep: Sweep, out: Path, workers: int, ray_address: str | None, progres
     try:
         calibration = _calibrate(sweep, out, pending, stop)
         costs = calibration["cost_ms"] if calibration else None
-        onboard = {"onboard_costs": costs} if costs else {}  # execute's keyword, given only when there are costs
+        # execute's optional keywords, given only when set (so a plain execute keeps its plain signature)
+        onboard = {"onboard_costs": costs} if costs else {}
+        if tracker_config is not None:
+            onboard["tracker_config"] = tracker_config
         if stop.requested:
             pending = []
         if ray_address:
@@ -585,8 +588,7 @@ def _run(sweep: Sweep, out: Path, workers: int, ray_address: str | None, progres
                         break
                     stop.interruptible = True
                     try:
-                        rec = execute(spec, tracker_process=tracker_process, tracker_config=tracker_config,
-                                      **onboard)
+                        rec = execute(spec, tracker_process=tracker_process, **onboard)
                     except KeyboardInterrupt:
                         break
                     finally:
@@ -596,8 +598,7 @@ def _run(sweep: Sweep, out: Path, workers: int, ray_address: str | None, progres
                 cache_static_builds(previous)
         else:
             pool = WorkerPool(workers, f"{__name__}:execute", {"tracker_process": tracker_process,
-                                                                "reuse_builds": reuse_builds,
-                                                                "tracker_config": tracker_config, **onboard})
+                                                                "reuse_builds": reuse_builds, **onboard})
             pool.run(pending, on_result=lambda spec, rec: finish(rec),
                      on_death=lambda spec, why: finish(_died(spec, why)), stop=stop)
     finally:

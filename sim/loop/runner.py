@@ -278,10 +278,10 @@ class ClosedLoop:
     def _submit(self, ex: _Exposure) -> None:
         if not self._onboard.takes(ex.t):
             return  # the onboard computer is still busy with an earlier frame: this one is never tracked
-        init_box = initial_box(ex.truth, self.scene_source) if ex.k == 0 else None
-        if self.oracle is not None:
-            self.oracle.submit(ex.k, self.capture.bgr, init_box, truth_box=ex.truth.box)
+        if self.oracle is not None:  # the oracle reads the truth every frame: it starts on no box of its own
+            self.oracle.submit(ex.k, self.capture.bgr, ex.truth.box if ex.k == 0 else None, truth_box=ex.truth.box)
         else:
+            init_box = initial_box(ex.truth, self.scene_source) if ex.k == 0 else None
             try:  # a synchronous tracker process answers here; a dead one is found here
                 self.tracking.submit(ex.k, self.capture.bgr, init_box)
             except TrackerFailed as exc:

@@ -130,7 +130,7 @@ def test_the_box_of_a_target_straddling_the_camera_plane_at_85_degrees_was_the_w
 
 @pytest.mark.rendering
 def test_chase_car_started_85_degrees_off_the_car_has_no_target_in_frame_0():
-    from sim.loop.runner import vehicle_state
+    from sim.loop.frame_interval import vehicle_state
     from sim.world import World
 
     cfg = load_scene("chase_car", {"camera.width": 160, "camera.height": 120, "environment.texture_px": 256,

@@ -183,12 +183,23 @@ class OnboardConfig:
     transport_ms: float = 0.0  # link delay from the end of the compute to the flight stack, ms; range [0, 10000]
 
 
+# The attributes UAV123 (Mueller et al., ECCV 2016, Table 1) tags its sequences with; a scene names those it exercises.
+UAV123_ATTRIBUTES = ("scale variation", "aspect ratio change", "low resolution", "fast motion", "full occlusion",
+                     "partial occlusion", "out of view", "background clutter", "illumination variation",
+                     "viewpoint change", "camera motion", "similar object")
+
+
 @dataclass(frozen=True, kw_only=True)
 class SceneConfig:
     """A whole scenario."""
 
     name: str
     description: str = ""
+    # UAV123 attributes the scene exercises (metadata: the simulation ignores it); each one of UAV123_ATTRIBUTES
+    attributes: tuple[str, ...] = ()
+    # median relative target size sqrt(w h) / sqrt(W H) of the truth box the scene is built for, (low, high) %
+    # (metadata, checked by tests and reported by benchmarks/realism.py); () = not declared, else 0 < low < high <= 100
+    relative_size_pct: tuple[float, ...] = ()
     seed: int = 0  # seeds every random draw of the scene; range 0 to 2**63-1
     duration_s: float = 60.0  # simulated time, s; range (0, 3600], at least one frame
     # tracker result delay before the flight stack sees it, in camera frame intervals (1 = 33.3 ms at 30 Hz);

@@ -12,9 +12,12 @@ import typing
 from pathlib import Path
 from typing import Any, Literal, get_args, get_origin
 
-from .config import SceneConfig
+from .config import UAV123_ATTRIBUTES, SceneConfig
 
 SCENES_DIR = Path(__file__).resolve().parent
+# Sub-folders of scenes/ whose files are shipped scenes too: scenes/<group>/<stem>.toml is named "<group>_<stem>"
+# (and loads as "<group>/<stem>" as well).
+SCENE_GROUPS = ("uav123",)
 MAX_RESOLUTION_PX = 4096  # off-screen buffer limit the world is built with
 # The ground-truth visibility pass renders this many pixels (sim.sensors.truth.GroundTruth's visibility_size)
 # into the same off-screen buffer as the camera, so a smaller camera cannot be rendered.
@@ -139,6 +142,10 @@ _POSITIVE = dict(lo_open=True)
 # a ramp's floor below its top, ...) are checked in :func:`validate`. (key path, predicate, requirement).
 _RANGES: tuple[tuple[str, Any, str], ...] = (
     ("seed", lambda v: 0 <= v <= MAX_SEED, "must be in [0, 2**63-1]"),
+    ("attributes", lambda v: all(a in UAV123_ATTRIBUTES for a in v) and len(set(v)) == len(v),
+     f"must name each attribute once, from: {', '.join(UAV123_ATTRIBUTES)}"),
+    ("relative_size_pct", lambda v: v == () or (len(v) == 2 and 0 < v[0] < v[1] <= 100),
+     "must be [] (not declared) or [low, high] % with 0 < low < high <= 100"),
     ("duration_s", *_in(0, MAX_DURATION_S, "s", lo_open=True)),
     ("latency_frames", *_in(0, 30, "frames")),
     ("rates.physics_hz", *_in(0, 20_000, "Hz", lo_open=True)),
@@ -465,11 +472,27 @@ def scene_from_dict(data: dict, source: str, overrides: dict[str, Any] | None = 
 
 
 def resolve_scene_path(name_or_path: str | Path) -> Path:
-    """A scene name (``chase_car``) or a path to a ``.toml`` file."""
+    """A scene name (``chase_car``; ``uav123_truck_far`` or ``uav123/truck_far`` for a grouped one) or a path."""
     p = Path(name_or_path)
     if p.suffix == ".toml" or p.exists():
         return p
-    return SCENES_DIR / f"{name_or_path}.toml"
+    top = SCENES_DIR / f"{name_or_path}.toml"
+    name = str(name_or_path)
+    if not top.is_file():
+        for group in SCENE_GROUPS:
+            grouped = SCENES_DIR / group / f"{name[len(group) + 1:]}.toml"
+            if name.startswith(group + "_") and grouped.is_file():
+                return grouped
+    return top
+
+
+def _default_name(path: Path) -> str:
+    """The name a scene file gets when it sets none: its stem, prefixed by its group for a grouped shipped one."""
+    parent = path.resolve().parent
+    for group in SCENE_GROUPS:
+        if parent == SCENES_DIR / group:
+            return f"{group}_{path.stem}"
+    return path.stem
 
 
 def load_scene(name_or_path: str | Path, overrides: dict[str, Any] | None = None) -> SceneConfig:
@@ -486,7 +509,7 @@ def load_scene(name_or_path: str | Path, overrides: dict[str, Any] | None = None
         known = ", ".join(list_scene_names())
         raise SceneError(f"{path}: scene not found (known scenes: {known})")
     data = _parse_toml(path)
-    data.setdefault("name", path.stem)
+    data.setdefault("name", _default_name(path))
     return scene_from_dict(data, str(path), overrides)
 
 
@@ -546,6 +569,11 @@ def _parse_toml(path: Path) -> dict:
                          f"(the scene format needs 5 levels)") from None
 
 
-def list_scene_names() -> list[str]:
-    """Names of the scenes shipped in ``scenes/``."""
-    return sorted(p.stem for p in SCENES_DIR.glob("*.toml"))
+def list_scene_names(group: str | None = None) -> list[str]:
+    """Names of the scenes shipped in ``scenes/`` and its groups (``group``: that group's alone, e.g. ``uav123``)."""
+    if group is not None:
+        if group not in SCENE_GROUPS:
+            raise SceneError(f"{group}: no such scene group (known: {', '.join(SCENE_GROUPS)})")
+        return sorted(f"{group}_{p.stem}" for p in (SCENES_DIR / group).glob("*.toml"))
+    return sorted([p.stem for p in SCENES_DIR.glob("*.toml")]
+                  + [f"{g}_{p.stem}" for g in SCENE_GROUPS for p in (SCENES_DIR / g).glob("*.toml")])

@@ -3,6 +3,7 @@
 Usage::
 
     python benchmarks/leaderboard.py [--real DIR] [--sim DIR | --export-sim DIR [--frames N] | --scores JSON]
+        [--sim-uav123 DIR | --export-sim-uav123 DIR [--uav123-scenes a,b]]
         [--studies docs/studies/vibration,docs/studies/viewpoint] [--trackers cpcf,cpcf_paper,srdcf,nanotrack,mil]
         [--out docs/leaderboard]
 
@@ -12,18 +13,23 @@ Columns:
   ``$UAVTRACK_UAV123``), and the median fps over them (one thread, frames preloaded, tracker calls only);
 - P and AUC, mean over simulated sequences written by ``uavtrack export`` from each stress scene
   (``--export-sim DIR`` writes them first, oracle-steered, so every tracker sees the same frames);
+- ``sim_uav123`` P and AUC, the same over the UAV123-matched scenes (``scenes/uav123/``: UAV123's camera,
+  altitudes and target sizes), from ``--sim-uav123 DIR`` or exported first by ``--export-sim-uav123 DIR``
+  (``--uav123-scenes`` picks some of them); either simulated column may be left out, not both;
 - for each study folder, at its hardest level (the last level of its swept parameter): the mean in-frame
   ratio and the Kaplan-Meier median time to first loss, counted with the studies' own rule (a crash is a
   loss at its time; see docs/notes/stats.md).
 
-Under the table: Kendall's tau between the ranking by mean AUC on real frames and on simulated ones, with a
-95 % percentile bootstrap interval that resamples the sequences of each set independently (2000 resamples).
-With five trackers tau moves in steps of 0.2, so read the interval, not the point.
+Under the table, for each simulated column: Kendall's tau between the ranking by mean AUC on real frames and
+on simulated ones, with a 95 % percentile bootstrap interval that resamples the sequences of both sets, each
+independently (2000 resamples). With five trackers tau moves in steps of 0.2, so read the interval, not the point.
 
-Writes ``OUT.md`` (the table) and ``OUT.json`` (every per-sequence figure) when ``--out`` is given.
+Writes ``OUT.md`` (the table) and ``OUT.json`` (every per-sequence figure; ``kendall_tau[column]`` =
+``{tau, low, high, n_trackers, n_sequences: {real, sim}}``) when ``--out`` is given.
 ``--scores JSON`` takes the real and simulated scores from such an ``OUT.json`` instead of tracking again (they
 do not depend on the flight stack: the exports are oracle-steered), so a study that grew only refreshes its
-columns; the JSON then records where its scores came from.
+columns; the JSON then records where its scores came from. With ``--sim-uav123``/``--export-sim-uav123`` as
+well, the matched column is scored afresh and the earlier real and stress-scene scores are kept.
 """
 
 from __future__ import annotations
@@ -44,6 +50,7 @@ sys.path.insert(0, str(ROOT))
 
 STRESS_SCENES = ("vibration", "orbit_viewpoint", "occlusion", "fast_motion", "scale_change", "night_low_light")
 BOOTSTRAP_RESAMPLES = 2000
+SIM_COLUMNS = {"sim": "sim", "sim_uav123": "sim (UAV123-matched)"}  # JSON key: table label
 
 
 def score_folder(root: str | Path, trackers: list[str]) -> dict[str, dict[str, dict[str, float]]]:
@@ -71,15 +78,23 @@ def score_folder(root: str | Path, trackers: list[str]) -> dict[str, dict[str, d
     return scores
 
 
-def export_stress_scenes(out: Path, frames: int) -> None:
-    """Write each stress scene, oracle-steered, into one UAV123-layout folder with ``uavtrack export``."""
-    for scene in STRESS_SCENES:
+def export_stress_scenes(out: Path, frames: int, scenes: tuple[str, ...] | list[str] = STRESS_SCENES) -> None:
+    """Write each scene (default: the stress scenes), oracle-steered, into one UAV123-layout folder with
+    ``uavtrack export``; a scene already there is kept."""
+    for scene in scenes:
         if (out / "data_seq" / scene).is_dir():
             print(f"  export {scene}: already in {out}, kept", flush=True)
             continue
         cmd = [sys.executable, "-m", "sim.cli", "export", scene, "--out", str(out), "--frames", str(frames)]
         print("  " + " ".join(cmd[2:]), flush=True)
         subprocess.run(cmd, check=True, cwd=ROOT)
+
+
+def uav123_scenes() -> list[str]:
+    """The UAV123-matched scenes (``scenes/uav123/``)."""
+    from scenes.loader import list_scene_names
+
+    return list_scene_names("uav123")
 
 
 def kendall_tau_interval(real: np.ndarray, sim: np.ndarray, rng: np.random.Generator,
@@ -146,6 +161,11 @@ def main() -> int:
     parser.add_argument("--real", default=os.environ.get("UAVTRACK_UAV123"))
     parser.add_argument("--sim", help="UAV123-layout folder of exported stress scenes")
     parser.add_argument("--export-sim", metavar="DIR", help="export the stress scenes into DIR first, then use it")
+    parser.add_argument("--sim-uav123", metavar="DIR", help="UAV123-layout folder of exported UAV123-matched scenes")
+    parser.add_argument("--export-sim-uav123", metavar="DIR",
+                        help="export the UAV123-matched scenes into DIR first, then use it")
+    parser.add_argument("--uav123-scenes", default="",
+                        help="comma-separated UAV123-matched scenes to export (default: all of scenes/uav123)")
     parser.add_argument("--frames", type=int, default=300, help="frames per exported scene (default 300)")
     parser.add_argument("--studies", default="docs/studies/vibration,docs/studies/viewpoint")
     parser.add_argument("--trackers", default="cpcf,cpcf_paper,srdcf,nanotrack,mil")
@@ -153,64 +173,106 @@ def main() -> int:
     parser.add_argument("--scores", metavar="JSON", help="real and simulated scores from an earlier OUT.json")
     args = parser.parse_args()
     trackers = args.trackers.split(",")
+    matched_dir = args.sim_uav123
+    if args.export_sim_uav123:
+        export_stress_scenes(Path(args.export_sim_uav123), args.frames,
+                             [s for s in args.uav123_scenes.split(",") if s] or uav123_scenes())
+        matched_dir = args.export_sim_uav123
     if args.scores:
         try:
             earlier = json.loads(Path(args.scores).read_text())
-            real, sim = earlier["real"], earlier["sim"]
+            real, sims = earlier["real"], {k: earlier[k] for k in SIM_COLUMNS if k in earlier}
             scores_from = earlier.get("scores_from") or str(args.scores)
         except (OSError, ValueError, KeyError, TypeError) as exc:
             print(f"leaderboard: --scores {args.scores}: not a leaderboard JSON ({exc})", file=sys.stderr)
             return 2
-        missing = [t for t in trackers if t not in real or t not in sim]
+        if matched_dir:
+            sims.pop("sim_uav123", None)  # scored afresh below
+        missing = [t for t in trackers if t not in real or any(t not in v for v in sims.values())]
         if missing:
             print(f"leaderboard: --scores {args.scores}: no scores for {', '.join(missing)}", file=sys.stderr)
             return 2
-        return _write(args, trackers, real, sim, scores_from)
-    if not args.real:
-        print("leaderboard: pass --real or set UAVTRACK_UAV123", file=sys.stderr)
+    else:
+        if not args.real:
+            print("leaderboard: pass --real or set UAVTRACK_UAV123", file=sys.stderr)
+            return 2
+        sim_dir = args.sim
+        if args.export_sim:
+            export_stress_scenes(Path(args.export_sim), args.frames)
+            sim_dir = args.export_sim
+        if not sim_dir and not matched_dir:
+            print("leaderboard: pass --sim DIR, --export-sim DIR, --sim-uav123 DIR or --export-sim-uav123 DIR",
+                  file=sys.stderr)
+            return 2
+        print(f"real frames: {args.real}", flush=True)
+        real = score_folder(args.real, trackers)
+        sims, scores_from = {}, None
+        if sim_dir:
+            print(f"simulated frames: {sim_dir}", flush=True)
+            sims["sim"] = score_folder(sim_dir, trackers)
+    if matched_dir:
+        print(f"UAV123-matched simulated frames: {matched_dir}", flush=True)
+        sims["sim_uav123"] = score_folder(matched_dir, trackers)
+    if not sims:
+        print(f"leaderboard: --scores {args.scores}: holds no simulated scores; pass --sim-uav123 DIR or "
+              "--export-sim-uav123 DIR", file=sys.stderr)
         return 2
-    sim_dir = args.sim
-    if args.export_sim:
-        export_stress_scenes(Path(args.export_sim), args.frames)
-        sim_dir = args.export_sim
-    if not sim_dir:
-        print("leaderboard: pass --sim DIR or --export-sim DIR", file=sys.stderr)
-        return 2
-
-    print(f"real frames: {args.real}", flush=True)
-    real = score_folder(args.real, trackers)
-    print(f"simulated frames: {sim_dir}", flush=True)
-    sim = score_folder(sim_dir, trackers)
-    return _write(args, trackers, real, sim, None)
+    return _write(args, trackers, real, sims, scores_from)
 
 
-def _write(args, trackers: list[str], real: dict, sim: dict, scores_from: str | None) -> int:
-    """The table from the scores and the study folders; OUT.md and OUT.json when ``--out`` is given."""
+def tau_record(real: dict, sim: dict, trackers: list[str], rng: np.random.Generator) -> dict:
+    """Kendall's tau between the real and one simulated column's AUC rankings, as the JSON keeps it.
+
+    Returns
+    -------
+    dict
+        ``{"tau", "low", "high", "n_trackers", "n_sequences": {"real", "sim"}}``: the point estimate and its
+        95 % bootstrap interval (sequences of both sets resampled), over ``n_trackers`` trackers.
+    """
+    real_seqs = sorted(next(iter(real.values())))
+    sim_seqs = sorted(next(iter(sim.values())))
+    real_auc = np.array([[real[t][s]["auc"] for s in real_seqs] for t in trackers])
+    sim_auc = np.array([[sim[t][s]["auc"] for s in sim_seqs] for t in trackers])
+    tau, low, high = kendall_tau_interval(real_auc, sim_auc, rng)
+    return {"tau": tau, "low": low, "high": high, "n_trackers": len(trackers),
+            "n_sequences": {"real": len(real_seqs), "sim": len(sim_seqs)}}
+
+
+def _write(args, trackers: list[str], real: dict, sims: dict[str, dict], scores_from: str | None) -> int:
+    """The table from the scores and the study folders; OUT.md and OUT.json when ``--out`` is given.
+
+    ``sims`` maps a simulated column's JSON key (:data:`SIM_COLUMNS`) to its scores.
+    """
     studies = [Path(s) for s in args.studies.split(",") if s and (Path(s) / "runs").is_dir()]
     study_figs = {s.name: study_columns(s, trackers) for s in studies}
 
-    header = ["tracker", "real P", "real AUC", "fps (median)", "sim P", "sim AUC"]
+    header = ["tracker", "real P", "real AUC", "fps (median)"]
+    for key in sims:
+        header += [f"{SIM_COLUMNS[key]} P", f"{SIM_COLUMNS[key]} AUC"]
     for name, (level, _) in study_figs.items():
         header += [f"{name} in-frame ({level})", f"{name} median time to first loss, s"]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for t in trackers:
         fps = float(np.median([v["fps"] for v in real[t].values()]))
-        cells = [f"`{t}`", f"{_mean_of(real[t], 'precision'):.3f}", f"{_mean_of(real[t], 'auc'):.3f}", f"{fps:.0f}",
-                 f"{_mean_of(sim[t], 'precision'):.3f}", f"{_mean_of(sim[t], 'auc'):.3f}"]
+        cells = [f"`{t}`", f"{_mean_of(real[t], 'precision'):.3f}", f"{_mean_of(real[t], 'auc'):.3f}", f"{fps:.0f}"]
+        for sim in sims.values():
+            cells += [f"{_mean_of(sim[t], 'precision'):.3f}", f"{_mean_of(sim[t], 'auc'):.3f}"]
         for _, (_, figs) in study_figs.items():
             in_frame, ttfl, n = figs[t]
             cells += [f"{in_frame:.3f} (n={n})" if n else "-",
                       ("not reached" if not math.isfinite(ttfl) else f"{ttfl:.1f}") if n else "-"]
         lines.append("| " + " | ".join(cells) + " |")
 
-    real_seqs = sorted(next(iter(real.values())))
-    sim_seqs = sorted(next(iter(sim.values())))
-    real_auc = np.array([[real[t][s]["auc"] for s in real_seqs] for t in trackers])
-    sim_auc = np.array([[sim[t][s]["auc"] for s in sim_seqs] for t in trackers])
-    tau, low, high = kendall_tau_interval(real_auc, sim_auc, np.random.default_rng(20201025))
-    lines += ["", f"Kendall's tau between the AUC rankings on real ({len(real_seqs)} sequences) and simulated "
-                  f"({len(sim_seqs)} sequences) frames: **{tau:+.2f}** (95 % bootstrap interval over sequences "
-                  f"{low:+.2f} to {high:+.2f})."]
+    taus = {}
+    lines.append("")
+    for key, sim in sims.items():
+        # one generator per column, seeded alike: a column's interval does not depend on which others are shown
+        taus[key] = tau_record(real, sim, trackers, np.random.default_rng(20201025))
+        k = taus[key]
+        lines.append(f"Kendall's tau between the AUC rankings on real ({k['n_sequences']['real']} sequences) and "
+                     f"{SIM_COLUMNS[key]} ({k['n_sequences']['sim']} sequences) frames over {k['n_trackers']} "
+                     f"trackers: **{k['tau']:+.2f}** (95 % bootstrap interval over sequences {k['low']:+.2f} to "
+                     f"{k['high']:+.2f}).")
     table = "\n".join(lines)
     print("\n" + table)
     if args.out:
@@ -218,7 +280,7 @@ def _write(args, trackers: list[str], real: dict, sim: dict, scores_from: str | 
         out.parent.mkdir(parents=True, exist_ok=True)
         out.with_suffix(".md").write_text(table + "\n")
         out.with_suffix(".json").write_text(json.dumps(
-            {"real": real, "sim": sim, "scores_from": scores_from, "kendall_tau": {"tau": tau, "low": low, "high": high},
+            {"real": real, **sims, "scores_from": scores_from, "kendall_tau": taus,
              "studies": {k: {"level": lv, "figures": {t: list(f) for t, f in figs.items()}}
                          for k, (lv, figs) in study_figs.items()}}, indent=1))
     return 0

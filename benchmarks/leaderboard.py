@@ -183,6 +183,7 @@ def main() -> int:
             earlier = json.loads(Path(args.scores).read_text())
             real, sims = earlier["real"], {k: earlier[k] for k in SIM_COLUMNS if k in earlier}
             scores_from = earlier.get("scores_from") or str(args.scores)
+            matched_from = earlier.get("sim_uav123_from") if "sim_uav123" in sims else None
         except (OSError, ValueError, KeyError, TypeError) as exc:
             print(f"leaderboard: --scores {args.scores}: not a leaderboard JSON ({exc})", file=sys.stderr)
             return 2
@@ -206,18 +207,19 @@ def main() -> int:
             return 2
         print(f"real frames: {args.real}", flush=True)
         real = score_folder(args.real, trackers)
-        sims, scores_from = {}, None
+        sims, scores_from, matched_from = {}, None, None
         if sim_dir:
             print(f"simulated frames: {sim_dir}", flush=True)
             sims["sim"] = score_folder(sim_dir, trackers)
     if matched_dir:
         print(f"UAV123-matched simulated frames: {matched_dir}", flush=True)
         sims["sim_uav123"] = score_folder(matched_dir, trackers)
+        matched_from = str(matched_dir)
     if not sims:
         print(f"leaderboard: --scores {args.scores}: holds no simulated scores; pass --sim-uav123 DIR or "
               "--export-sim-uav123 DIR", file=sys.stderr)
         return 2
-    return _write(args, trackers, real, sims, scores_from)
+    return _write(args, trackers, real, sims, scores_from, matched_from)
 
 
 def tau_record(real: dict, sim: dict, trackers: list[str], rng: np.random.Generator) -> dict:
@@ -238,10 +240,12 @@ def tau_record(real: dict, sim: dict, trackers: list[str], rng: np.random.Genera
             "n_sequences": {"real": len(real_seqs), "sim": len(sim_seqs)}}
 
 
-def _write(args, trackers: list[str], real: dict, sims: dict[str, dict], scores_from: str | None) -> int:
+def _write(args, trackers: list[str], real: dict, sims: dict[str, dict], scores_from: str | None,
+           matched_from: str | None = None) -> int:
     """The table from the scores and the study folders; OUT.md and OUT.json when ``--out`` is given.
 
-    ``sims`` maps a simulated column's JSON key (:data:`SIM_COLUMNS`) to its scores.
+    ``sims`` maps a simulated column's JSON key (:data:`SIM_COLUMNS`) to its scores; ``matched_from`` names the
+    folder the ``sim_uav123`` scores were tracked on.
     """
     studies = [Path(s) for s in args.studies.split(",") if s and (Path(s) / "runs").is_dir()]
     study_figs = {s.name: study_columns(s, trackers) for s in studies}
@@ -280,7 +284,8 @@ def _write(args, trackers: list[str], real: dict, sims: dict[str, dict], scores_
         out.parent.mkdir(parents=True, exist_ok=True)
         out.with_suffix(".md").write_text(table + "\n")
         out.with_suffix(".json").write_text(json.dumps(
-            {"real": real, **sims, "scores_from": scores_from, "kendall_tau": taus,
+            {"real": real, **sims, "scores_from": scores_from,
+             **({"sim_uav123_from": matched_from} if "sim_uav123" in sims else {}), "kendall_tau": taus,
              "studies": {k: {"level": lv, "figures": {t: list(f) for t, f in figs.items()}}
                          for k, (lv, figs) in study_figs.items()}}, indent=1))
     return 0

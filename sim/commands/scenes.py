@@ -30,9 +30,9 @@ def run(args: argparse.Namespace) -> int:
     for name in list_scene_names():
         try:
             cfg = load_scene(name)
-            print(f"{name:16s} {cfg.target.kind:7s} {cfg.duration_s:5.0f} s  {cfg.description}")
+            print(f"{name:18s} {cfg.target.kind:7s} {cfg.duration_s:5.0f} s  {cfg.description}")
         except SceneError as exc:
-            print(f"{name:16s} INVALID: {exc}")
+            print(f"{name:18s} INVALID: {exc}")
     return 0
 
 

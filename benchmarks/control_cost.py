@@ -36,9 +36,10 @@ import argparse
 import json
 import os
 import statistics
-import subprocess
 import sys
 from pathlib import Path
+
+from checkout_run import add_checkout_arguments, RunHasher, alternating, checkouts_of, run_in_checkout  # noqa: E402 (benchmarks/ is the script's folder)
 
 _OVERRIDES = {"camera.width": 160, "camera.height": 120, "environment.texture_px": 256}
 _TIMING_FIELDS = {"render_s", "truth_s", "track_s", "control_s"}
@@ -47,7 +48,6 @@ _TIMING_FIELDS = {"render_s", "truth_s", "track_s", "control_s"}
 def _measure(scene: str, seconds: float) -> dict:
     """One closed-loop run of ``scene`` with this process's ``sim``: control and physics CPU s per frame, a digest."""
     import dataclasses
-    import hashlib
     import time
     import types
 
@@ -59,29 +59,12 @@ def _measure(scene: str, seconds: float) -> dict:
 
     # the loop's own split, on this thread's CPU clock
     frame_interval.time = types.SimpleNamespace(perf_counter=time.thread_time)
-    digest = hashlib.sha256()
-
-    def feed(value) -> None:
-        digest.update(value.encode() if isinstance(value, str) else np.asarray(value).tobytes())
-
     control = []
-
-    class Hasher:
-        def on_frame(self, row, image, result) -> None:
-            control.append(row.control_s)
-            for f in dataclasses.fields(row):
-                if f.name not in _TIMING_FIELDS:
-                    feed(repr(getattr(row, f.name)))
-            feed(image)
-
-        def on_event(self, event) -> None:
-            feed(json.dumps(event, sort_keys=True, default=str))
-
-        def close(self, error) -> None:
-            feed(str(error))
+    hasher = RunHasher(_TIMING_FIELDS, on_row=lambda row: control.append(row.control_s))
+    feed = hasher.feed
 
     cfg = load_scene(scene, _OVERRIDES)
-    loop = ClosedLoop(cfg, RunOptions(tracker="oracle", duration_s=seconds), observer=Hasher())
+    loop = ClosedLoop(cfg, RunOptions(tracker="oracle", duration_s=seconds), observer=hasher)
     commands = []
     step = loop.stack.step
 
@@ -98,24 +81,15 @@ def _measure(scene: str, seconds: float) -> dict:
         for f in dataclasses.fields(cmd.telemetry):
             value = getattr(cmd.telemetry, f.name)
             feed(value if isinstance(value, np.ndarray) else repr(value))
-    world = loop.world
-    feed(world.data.qpos)
-    feed(world.data.qvel)
-    feed(world.data.act)
-    feed(repr((rec.jitter_rms_deg, rec.jitter_hz, rec.error)))
+    hasher.feed_final_state(loop, rec)
     n = max(len(control), 1)
     return {"scene": scene, "frames": rec.n, "error": rec.error, "steps": len(commands),
-            "control_s": sum(control) / n, "physics_s": rec.physics_seconds / n, "digest": digest.hexdigest()}
+            "control_s": sum(control) / n, "physics_s": rec.physics_seconds / n, "digest": hasher.hexdigest()}
 
 
 def _run(checkout: Path, scene: str, seconds: float) -> dict:
     """:func:`_measure` in a fresh process that imports ``sim`` and ``controllers`` from ``checkout``."""
-    env = {**os.environ, "PYTHONPATH": str(checkout)}
-    out = subprocess.run([sys.executable, __file__, "--worker", scene, "--seconds", str(seconds)], env=env,
-                         cwd=checkout, capture_output=True, text=True, check=False)
-    if out.returncode != 0:
-        raise RuntimeError(f"measurement of {scene} in {checkout} failed:\n{out.stderr[-3000:]}")
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return run_in_checkout(__file__, checkout, scene, seconds)
 
 
 def _load() -> str:
@@ -124,11 +98,7 @@ def _load() -> str:
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--ref", type=Path, help="another checkout to measure against (its code, this benchmark)")
-    parser.add_argument("--scenes", default="chase_car,vibration,fast_motion")
-    parser.add_argument("--seconds", type=float, default=10.0, help="simulated seconds per run")
-    parser.add_argument("--repeats", type=int, default=3, help="runs per scene and checkout")
-    parser.add_argument("--worker", help=argparse.SUPPRESS)
+    add_checkout_arguments(parser, scenes="chase_car,vibration,fast_motion", seconds=10.0)
     args = parser.parse_args()
     if args.worker:
         print(json.dumps(_measure(args.worker, args.seconds)))
@@ -136,27 +106,19 @@ def main() -> int:
     if args.repeats < 1 or args.seconds <= 0:
         print("control_cost: --repeats must be >= 1 and --seconds > 0", file=sys.stderr)
         return 2
-    here = Path(__file__).resolve().parents[1]
-    checkouts = {"this": here}
-    if args.ref is not None:
-        if not (args.ref / "sim" / "loop" / "frame_interval.py").is_file():
-            print(f"control_cost: --ref {args.ref} is not a uavtrack checkout with sim/loop/frame_interval.py",
-                  file=sys.stderr)
-            return 2
-        checkouts = {"ref": args.ref.resolve(), "this": here}
+    checkouts = checkouts_of(args.ref, "sim/loop/frame_interval.py", "control_cost")
+    if checkouts is None:
+        return 2
     scenes = args.scenes.split(",")
     print(f"load average before: {_load()}", flush=True)
     results: dict[tuple[str, str], list[dict]] = {(c, s): [] for c in checkouts for s in scenes}
     try:
-        for rep in range(args.repeats):
-            order = list(checkouts) if rep % 2 == 0 else list(reversed(checkouts))
-            for scene in scenes:
-                for name in order:
-                    r = _run(checkouts[name], scene, args.seconds)
-                    results[name, scene].append(r)
-                    print(f"  {name:4s} {scene:12s} rep {rep}: control {1e3 * r['control_s']:.3f} ms/frame, "
-                          f"physics {1e3 * r['physics_s']:.3f} ms/frame ({r['frames']} frames, {r['steps']} steps"
-                          + (f", {r['error']}" if r["error"] else "") + ")", flush=True)
+        for rep, scene, name in alternating(checkouts, scenes, args.repeats):
+            r = _run(checkouts[name], scene, args.seconds)
+            results[name, scene].append(r)
+            print(f"  {name:4s} {scene:12s} rep {rep}: control {1e3 * r['control_s']:.3f} ms/frame, "
+                  f"physics {1e3 * r['physics_s']:.3f} ms/frame ({r['frames']} frames, {r['steps']} steps"
+                  + (f", {r['error']}" if r["error"] else "") + ")", flush=True)
     except RuntimeError as exc:
         print(f"control_cost: {exc}", file=sys.stderr)
         return 2

@@ -29,11 +29,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import statistics
-import subprocess
 import sys
 from pathlib import Path
+
+from checkout_run import add_checkout_arguments, RunHasher, alternating, checkouts_of, run_in_checkout  # noqa: E402 (benchmarks/ is the script's folder)
 
 _OVERRIDES = {"camera.width": 160, "camera.height": 120, "environment.texture_px": 256}
 _TIMING_FIELDS = {"render_s", "truth_s", "track_s", "control_s"}
@@ -41,36 +41,17 @@ _TIMING_FIELDS = {"render_s", "truth_s", "track_s", "control_s"}
 
 def _measure(scene: str, seconds: float) -> dict:
     """One closed-loop run of ``scene`` with this process's ``sim``; the timings (s) and a digest of its results."""
-    import dataclasses
-    import hashlib
     import time
 
     import mujoco
-    import numpy as np
 
     from scenes.loader import load_scene
     from sim.loop.runner import ClosedLoop, RunOptions
 
-    digest = hashlib.sha256()
-
-    def feed(value) -> None:
-        digest.update(np.asarray(value).tobytes() if not isinstance(value, str) else value.encode())
-
-    class Hasher:
-        def on_frame(self, row, image, result) -> None:
-            for f in dataclasses.fields(row):
-                if f.name not in _TIMING_FIELDS:
-                    feed(getattr(row, f.name))
-            feed(image)
-
-        def on_event(self, event) -> None:
-            feed(json.dumps(event, sort_keys=True, default=str))
-
-        def close(self, error) -> None:
-            feed(str(error))
+    hasher = RunHasher(_TIMING_FIELDS)
 
     cfg = load_scene(scene, _OVERRIDES)
-    loop = ClosedLoop(cfg, RunOptions(tracker="oracle", duration_s=seconds), observer=Hasher())
+    loop = ClosedLoop(cfg, RunOptions(tracker="oracle", duration_s=seconds), observer=hasher)
     world = loop.world
     n_sub = cfg.rates.physics_hz // cfg.rates.control_hz
     frame_physics, step_times, bare = [], [], []
@@ -109,56 +90,37 @@ def _measure(scene: str, seconds: float) -> dict:
         loop.jitter.add_block = timed(loop.jitter.add_block)
     loop._fly = timed_fly
     rec = loop.run()
-    feed(world.data.qpos)
-    feed(world.data.qvel)
-    feed(world.data.act)
-    feed(repr((rec.jitter_rms_deg, rec.jitter_hz, rec.error)))
+    hasher.feed_final_state(loop, rec)
     return {"scene": scene, "frames": rec.n, "error": rec.error, "n_sub": n_sub,
             "steps_per_frame": n_sub * (cfg.rates.control_hz // cfg.rates.camera_hz),
             "frame_physics_s": statistics.median(frame_physics),
             "world_step_s": statistics.median(step_times) / n_sub,
-            "bare_step_s": statistics.median(bare), "digest": digest.hexdigest()}
+            "bare_step_s": statistics.median(bare), "digest": hasher.hexdigest()}
 
 
 def _run(checkout: Path, scene: str, seconds: float) -> dict:
     """:func:`_measure` in a fresh process that imports ``sim`` from ``checkout``."""
-    env = {**os.environ, "PYTHONPATH": str(checkout)}
-    out = subprocess.run([sys.executable, __file__, "--worker", scene, "--seconds", str(seconds)], env=env,
-                         cwd=checkout, capture_output=True, text=True, check=False)
-    if out.returncode != 0:
-        raise RuntimeError(f"measurement of {scene} in {checkout} failed:\n{out.stderr[-3000:]}")
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    return run_in_checkout(__file__, checkout, scene, seconds)
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--ref", type=Path, help="another checkout to measure against (its code, this benchmark)")
-    parser.add_argument("--scenes", default="vibration,chase_car")
-    parser.add_argument("--seconds", type=float, default=4.0, help="simulated seconds per run")
-    parser.add_argument("--repeats", type=int, default=3, help="runs per scene and checkout")
-    parser.add_argument("--worker", help=argparse.SUPPRESS)
+    add_checkout_arguments(parser, scenes="vibration,chase_car", seconds=4.0)
     args = parser.parse_args()
     if args.worker:
         print(json.dumps(_measure(args.worker, args.seconds)))
         return 0
-    here = Path(__file__).resolve().parents[1]
-    checkouts = {"this": here}
-    if args.ref is not None:
-        if not (args.ref / "sim" / "world" / "model.py").is_file():
-            print(f"physics_cost: --ref {args.ref} is not a uavtrack checkout (no sim/world/model.py)", file=sys.stderr)
-            return 2
-        checkouts = {"ref": args.ref.resolve(), "this": here}
+    checkouts = checkouts_of(args.ref, "sim/world/model.py", "physics_cost")
+    if checkouts is None:
+        return 2
     scenes = args.scenes.split(",")
     results: dict[tuple[str, str], list[dict]] = {(c, s): [] for c in checkouts for s in scenes}
-    for rep in range(args.repeats):
-        order = list(checkouts) if rep % 2 == 0 else list(reversed(checkouts))
-        for scene in scenes:
-            for name in order:
-                r = _run(checkouts[name], scene, args.seconds)
-                results[name, scene].append(r)
-                print(f"  {name:4s} {scene:10s} rep {rep}: physics {1e3 * r['frame_physics_s']:.2f} ms/frame, "
-                      f"World.step {1e6 * r['world_step_s']:.1f} us/step, mj_step {1e6 * r['bare_step_s']:.1f} us",
-                      flush=True)
+    for rep, scene, name in alternating(checkouts, scenes, args.repeats):
+        r = _run(checkouts[name], scene, args.seconds)
+        results[name, scene].append(r)
+        print(f"  {name:4s} {scene:10s} rep {rep}: physics {1e3 * r['frame_physics_s']:.2f} ms/frame, "
+              f"World.step {1e6 * r['world_step_s']:.1f} us/step, mj_step {1e6 * r['bare_step_s']:.1f} us",
+              flush=True)
     med = lambda rs, k: statistics.median(r[k] for r in rs)  # noqa: E731
     print(f"\nmedians over {args.repeats} runs of {args.seconds:g} s (per-run medians over frames):")
     print(f"{'scene':10s} {'code':4s} {'physics ms/frame':>16s} {'physics us/step':>15s} {'World.step us':>13s} "

@@ -122,20 +122,13 @@ def main() -> int:
         for rep in range(args.repeats):
             for workers, tracking in (CONFIGS if rep % 2 == 0 else CONFIGS[::-1]):
                 out = Path(tmp) / f"w{workers}-{tracking}-{rep}"
-                cmd = [sys.executable, "-m", "sim.cli", "sweep", str(spec), "--out", str(out), "--workers",
-                       str(workers), "--tracking", tracking, "--quiet"]
-                cmd += ["--no-reuse-builds"] if args.no_reuse else []
-                t0 = time.perf_counter()
-                res = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=REPO)
-                wall = time.perf_counter() - t0
-                if res.returncode != 0:
-                    raise SystemExit(f"{' '.join(cmd)} failed ({res.returncode}): {res.stderr[-2000:]}")
-                summary = json.loads((out / "summary.json").read_text())
+                runs_per_min, summary = _sweep_rpm(spec, out, workers, tracking, not args.no_reuse, env)
                 session = summary["sessions"][-1]
                 assert session["tracking"] == tracking and summary["runs_ok"] == len(sweep.runs()), summary
                 assert session["reuse_builds"] is (not args.no_reuse)
                 n = summary["runs_ok"]
-                rpm[(workers, tracking)].append(60.0 * n / wall)
+                wall = 60.0 * n / runs_per_min
+                rpm[(workers, tracking)].append(runs_per_min)
                 splits[(workers, tracking)].append(summary["per_run"])
                 print(f"{workers} worker(s), {tracking:7s}: {n} runs in {wall:6.1f} s wall = "
                       f"{rpm[(workers, tracking)][-1]:5.2f} runs/min", flush=True)

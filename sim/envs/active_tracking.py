@@ -37,7 +37,7 @@ from ..loop.tracker_process import InlineTracker, TrackerProcess, TrackerProcess
 from ..seeds import MAX_SEED
 from ..sensors.camera import Intrinsics, check_gl, intrinsics_of
 from ..sensors.capture import Capture
-from ..sensors.truth import GroundTruth
+from ..sensors.truth import GroundTruth, initial_box
 from ..world import SimulationDiverged, VehicleStruck, World
 from ..world.airspace import airspace_of_town
 from ..world.spec import offscreen_size
@@ -368,7 +368,7 @@ class ActiveTrackingEnv(gymnasium.Env):
         e = self.interval.expose(k)
         t, state, truth = e.t, e.state, e.truth
         small, frame = e.images[0], e.images[-1]  # the observation; the tracker's frame (the same without one)
-        result, track_s = self._track(k, t, frame, truth.box)
+        result, track_s = self._track(k, t, frame, truth)
         self._out_frames = 0 if truth.in_frame else self._out_frames + 1
         cv2.cvtColor(small, cv2.COLOR_BGR2RGB, dst=self._image)
         obs = {"image": self._image.copy(), "gimbal": self._gimbal_obs(state), "vehicle": self._vehicle_obs(state)}
@@ -400,17 +400,18 @@ class ActiveTrackingEnv(gymnasium.Env):
         self._last_obs_value, self._last_info = obs, info
         return obs, info
 
-    def _track(self, k: int, t: float, frame: np.ndarray, truth_box: np.ndarray):
+    def _track(self, k: int, t: float, frame: np.ndarray, truth):
         """Frame ``k``'s tracker result (initialised on the truth at frame 0) and its compute time, s.
 
-        (None, 0.0) without a tracker and on a frame the onboard computer was too busy to take.
+        (None, 0.0) without a tracker and on a frame the onboard computer was too busy to take. A tracker is
+        started only on a target it can see (:func:`sim.sensors.truth.initial_box`, as ``uavtrack run``).
         """
         if self._tracking is None or not self._onboard.takes(t):
             return None, 0.0
         if isinstance(self._tracking, Oracle):  # the ground truth reaches the oracle alone
-            self._tracking.submit(k, frame, truth_box if k == 0 else None, truth_box=truth_box)
+            self._tracking.submit(k, frame, truth.box if k == 0 else None, truth_box=truth.box)
         else:
-            self._tracking.submit(k, frame, truth_box if k == 0 else None)
+            self._tracking.submit(k, frame, initial_box(truth, self.cfg.name) if k == 0 else None)
         result, seconds = self._tracking.collect()
         if self._onboard.active:
             self._arrived.append((self._onboard.arrival_step(k, t, seconds), result))

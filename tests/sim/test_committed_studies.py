@@ -119,6 +119,7 @@ def test_a_machine_that_computes_differently_fails_under_ci_naming_both_fingerpr
 @pytest.mark.parametrize("cell", CELLS)
 @pytest.mark.parametrize("study", _studies())
 def test_a_committed_run_is_reproduced_by_this_code(study, cell):
+    from sim.experiments.onboard_costs import read_costs
     from sim.experiments.sweep import RunSpec, execute
 
     _check_machine(study)  # before anything is flown
@@ -126,7 +127,8 @@ def test_a_committed_run_is_reproduced_by_this_code(study, cell):
     spec = RunSpec(rec["base_scene"], tuple(sorted(rec["params"].items())), rec["tracker"], rec["seed"],
                    rec["duration_s"])
     assert spec.run_id == rec["run_id"]
-    again = execute(spec, tracker_process=False)
+    costs = read_costs(STUDIES / study)  # a study in onboard compute timing flies every run on its calibrated costs
+    again = execute(spec, tracker_process=False, **({"onboard_costs": costs["cost_ms"]} if costs else {}))
     assert again["outcome"] == "completed", again.get("error")
     assert _canonical(again["summary"]) == _canonical(rec["summary"]), (
         f"docs/studies/{study}: run {rec['run_id']} ({cell} cell: {rec['tracker']}, seed {rec['seed']}, "

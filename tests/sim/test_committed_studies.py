@@ -38,10 +38,16 @@ def _studies() -> list[str]:
 
 
 def _swept_key(study: str) -> str:
-    """The one parameter the study sweeps (its summary's ``sweep.swept``)."""
+    """The one parameter the study varies (of its summary's ``sweep.swept``, those with more than one value).
+
+    A grid key with a single value (``onboard.timing = ["compute"]``) fixes a setting for the whole study and
+    has no levels, so it does not define the hardest cell.
+    """
     swept = json.loads((STUDIES / study / "summary.json").read_text())["sweep"]["swept"]
-    assert len(swept) == 1, f"{study}: sweeps {swept}; its hardest cell is not defined by one key"
-    return swept[0]
+    records = [json.loads(p.read_text()) for p in sorted((STUDIES / study / "runs").glob("*.json"))]
+    varied = [k for k in swept if len({json.dumps(r["params"].get(k)) for r in records}) > 1]
+    assert len(varied) == 1, f"{study}: varies {varied} (of {swept}); its hardest cell is not defined by one key"
+    return varied[0]
 
 
 def _record_to_replay(study: str, cell: str) -> dict:

@@ -223,44 +223,35 @@ def _area_resize_into(image, r0, c0, h, w, out):
 # pass with its shifts and rounding.
 
 @njit(cache=True)
-def _lin_table(src_len, dst_len):
-    """Per destination column: left source index (clamped as OpenCV does) and its two weights."""
-    scale = 1.0 / (dst_len / src_len)
-    idx = np.empty(dst_len, np.int64); a0 = np.empty(dst_len, np.int32); a1 = np.empty(dst_len, np.int32)
-    for d in range(dst_len):
-        f = np.float32((d + 0.5) * scale - 0.5)
-        s = math.floor(f)
-        f = np.float32(f - s)
-        if s < 0:
-            f = np.float32(0.0); s = 0
-        if s >= src_len - 1:
-            f = np.float32(0.0); s = src_len - 1
-        idx[d] = s
-        a0[d] = np.int32(np.rint(np.float32((np.float32(1.0) - f) * np.float32(2048.0))))
-        a1[d] = np.int32(np.rint(np.float32(f * np.float32(2048.0))))
-    return idx, a0, a1
+def _lin_table(src_len, dst_len, clamp):
+    """Per destination pixel: first source index and its two 11-bit weights.
 
-@njit(cache=True)
-def _lin_ytable(src_len, dst_len):
-    """Per destination row: upper source index (unclamped) and its two weights."""
+    ``clamp``: columns, clamped into the source as OpenCV does (weight all on
+    the edge pixel); rows are left unclamped (the vertical pass clamps them).
+    """
     scale = 1.0 / (dst_len / src_len)
-    idx = np.empty(dst_len, np.int64); b0 = np.empty(dst_len, np.int32); b1 = np.empty(dst_len, np.int32)
+    idx = np.empty(dst_len, np.int64); w0 = np.empty(dst_len, np.int32); w1 = np.empty(dst_len, np.int32)
     for d in range(dst_len):
         f = np.float32((d + 0.5) * scale - 0.5)
         s = math.floor(f)
         f = np.float32(f - s)
+        if clamp:
+            if s < 0:
+                f = np.float32(0.0); s = 0
+            if s >= src_len - 1:
+                f = np.float32(0.0); s = src_len - 1
         idx[d] = s
-        b0[d] = np.int32(np.rint(np.float32((np.float32(1.0) - f) * np.float32(2048.0))))
-        b1[d] = np.int32(np.rint(np.float32(f * np.float32(2048.0))))
-    return idx, b0, b1
+        w0[d] = np.int32(np.rint(np.float32((np.float32(1.0) - f) * np.float32(2048.0))))
+        w1[d] = np.int32(np.rint(np.float32(f * np.float32(2048.0))))
+    return idx, w0, w1
 
 @njit(cache=True)
 def _linear_resize_into(image, r0, c0, h, w, out):
     """Linear-resize rows r0..r0+h-1, columns c0..c0+w-1 of ``image`` (indices clamped) into ``out``."""
     oh, ow, cn = out.shape
     H, W = image.shape[0], image.shape[1]
-    xi, a0, a1 = _lin_table(w, ow)
-    yi, b0, b1 = _lin_ytable(h, oh)
+    xi, a0, a1 = _lin_table(w, ow, True)
+    yi, b0, b1 = _lin_table(h, oh, False)
     rows = np.empty((2, ow, cn), np.int32)
     for dy in range(oh):
         for k in range(2):

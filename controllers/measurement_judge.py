@@ -155,6 +155,7 @@ class MeasurementJudge:
         self._cand_time: float | None = None
         self._anchor: tuple[float, np.ndarray] | None = None  # (frame time, estimate) at the loss
         self._extent_m = math.nan  # the target's apparent size (box extent at its range) while tracked, m
+        self._first_extent_m = math.nan  # the same at the first fix, m
         self._seen_moving = False  # the target estimate has moved clearly (found/lost trackers' stop check)
         # (frame time, filter velocity, its standard deviation, its speed) at each accepted measurement
         self._vel_history: deque[tuple[float, np.ndarray, float, float]] = deque()
@@ -206,10 +207,14 @@ class MeasurementJudge:
             self.kf.update(position, std)
             self._kf_time = m.frame_time
             self._remember_extent(m, position)
+            self._first_extent_m = self._extent_m
         return Judgement(reason if position is None else ("ok" if conf >= lp.min_confidence else "weak"))
 
     def tracked(self, m: Measurement, conf: float) -> Judgement:
-        """While tracking: plausible, inside the gate, confident, physical (and, found/lost, not stopped).
+        """While tracking: plausible, inside the gate, confident, not shrunk, physical (and, found/lost, not stopped).
+
+        "Not shrunk": the box's larger side at its range is at least
+        ``min_extent_of_first`` of the same at the first fix ("size").
 
         The target filter is predicted to the measurement's frame time; a
         measurement judged "ok" is fused into it.
@@ -223,6 +228,8 @@ class MeasurementJudge:
             reason = "gate"
         elif position is not None and conf < lp.min_confidence:
             reason = "weak"
+        elif position is not None and self._extent_of(m, position) < lp.min_extent_of_first * self._first_extent_m:
+            reason = "size"  # NaN extents (airborne targets, no first fix size) compare False
         if reason == "ok":
             reason = self._fuse_if_physical(position, std, m.frame_time)
         if reason == "ok" and not self.confidence_is_evidence:

@@ -31,6 +31,9 @@ class LossParams:
     # ... and down to this times the prior's smallest extent: a tracker whose scale collapsed onto a part of the car
     # is not tracking the car (on-target boxes in the loss-detection grid: 1.55 m and up; the car's 1.5 m x 0.8)
     size_ratio_min: float = 0.8  # range (0, 1]
+    # ... and at least this fraction of its size at the first fix (the initial box): a scale that shrank onto a part
+    # of the target while its centre stayed on it (orbit_viewpoint, srdcf, seed 3: 1.2-1.6 m inside a 5 m car box)
+    min_extent_of_first: float = 0.5  # range [0, 1]; 0 turns the check off
     recover_confidence: float = 0.6  # while lost, only measurements at least this confident count, 0-1
     recover_after_s: float = 1.0  # evidence of the target for this long (frame time) -> recovered, s
     recover_after_found_only_s: float = 2.0  # the same for trackers whose confidence is no evidence (found/lost), s

@@ -268,6 +268,7 @@ _RANGES: tuple[tuple[str, Any, str], ...] = (
     ("flight.loss.max_range_m", *_in(0, 2000, "m", **_POSITIVE)),
     ("flight.loss.size_ratio_max", *_in(1, 100)),
     ("flight.loss.size_ratio_min", *_in(0, 1, lo_open=True)),
+    ("flight.loss.min_extent_of_first", *_in(0, 1)),
     ("flight.loss.stopped_chi2", *_in(0, 1000)),
     ("flight.loss.moving_chi2", *_in(0, 1000)),
     ("flight.loss.recover_confidence", *_in(0, 1)),

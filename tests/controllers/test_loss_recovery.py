@@ -123,6 +123,22 @@ def test_a_box_too_small_for_the_car_is_no_measurement():
     assert stack.hypothesis(measure(stack.platform, plant, car(0.0), 0.9 * lo, 1.0))[2] == "implausible: box size"
 
 
+@pytest.mark.parametrize("fraction, lost", [(0.6, False), (0.4, True)])
+def test_a_box_shrunk_onto_a_part_of_the_car_is_lost(fraction, lost):
+    # orbit_viewpoint, srdcf, seed 3: the box stayed centred on the car while its scale fell to a third of the
+    # first fix's; the floor is half of it (above the prior's 1.2 m here: first fix 4.4 m)
+    stack, plant = _stack()
+    assert stack.params.loss.min_extent_of_first == 0.5
+    events, verdicts = _feed(stack, plant, 0.0, 3.0, car)
+    assert not events and verdicts[-1] == "ok"
+    events, verdicts = _feed(stack, plant, 3.0, 1.0, car, size_m=fraction * SIZE)
+    if lost:
+        assert [(e.kind, e.reason) for e in events] == [("lost", "size")]
+        assert events[0].frame_time == pytest.approx(3.0 + stack.params.loss.lost_after_s, abs=1.5 / FRAME_HZ)
+    else:
+        assert not events and set(verdicts) == {"ok"}
+
+
 @pytest.mark.parametrize("evidence", [True, False])
 def test_a_found_only_target_that_stops_is_lost_and_a_scored_one_is_not(evidence):
     stack, plant = _stack(evidence)

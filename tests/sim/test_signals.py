@@ -58,14 +58,18 @@ def test_no_signal_means_no_request_and_ctrl_c_as_the_default_code():
 
 
 def test_disarm_gives_ctrl_c_back():
-    before = signal.getsignal(signal.SIGINT)
-    with StopSignals(second_interrupts=True) as stop:
-        assert signal.getsignal(signal.SIGINT) == stop._handle
-        stop.disarm()
-        assert signal.getsignal(signal.SIGINT) is before
-        with pytest.raises(KeyboardInterrupt):
-            os.kill(os.getpid(), signal.SIGINT)  # the default handler raises again
-    assert stop.signum is None
+    # the handler in place before (a background job inherits SIGINT ignored: start from Python's own)
+    inherited = signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        with StopSignals(second_interrupts=True) as stop:
+            assert signal.getsignal(signal.SIGINT) == stop._handle
+            stop.disarm()
+            assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+            with pytest.raises(KeyboardInterrupt):
+                os.kill(os.getpid(), signal.SIGINT)  # the default handler raises again
+        assert stop.signum is None
+    finally:
+        signal.signal(signal.SIGINT, inherited)
 
 
 def test_off_the_main_thread_no_handler_is_installed():

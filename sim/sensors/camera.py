@@ -11,7 +11,7 @@ import numpy as np
 
 from scenes.config import SceneConfig
 
-from ..world.spec import FOG_FLAG, VEHICLE_GROUP
+from ..world.spec import CULLED_GROUP, FOG_FLAG, VEHICLE_GROUP
 
 
 class RenderError(RuntimeError):
@@ -118,6 +118,68 @@ def _fall_back_to_osmesa(model: mujoco.MjModel) -> bool:
         return False
 
 
+class FrustumCull:
+    """Which geoms lie wholly outside a camera's view frustum.
+
+    Static world-body geoms are tested by their world-frame bounding boxes
+    (from MuJoCo's ``geom_aabb`` and their fixed poses, precomputed), moving
+    ones by their bounding spheres (``geom_rbound``) where they are now. Each
+    test is against the frustum's four sides and the plane through the
+    camera facing backwards, widened by a small margin, so a geom that could
+    show a single pixel is kept. A test costs one (N, 5) product.
+
+    Parameters
+    ----------
+    model : MjModel
+    camera_id : int
+    width, height : int
+        The rendered image, px (the frustum's aspect).
+    geom_ids : ndarray of int, shape (N,)
+        World-body geoms to test (the static town's tiles).
+    moving_ids : ndarray of int, shape (M,), optional
+        Geoms of moving bodies to test (the movers and their shadows).
+    """
+
+    MARGIN_M = 0.05  # each box and sphere grown by this, m
+    MARGIN_TAN = 1.02  # the frustum's half-angle tangents widened by this factor
+
+    def __init__(self, model: mujoco.MjModel, camera_id: int, width: int, height: int, geom_ids,
+                 moving_ids=()) -> None:
+        self.model, self.camera_id = model, camera_id
+        self.static_ids = np.asarray(geom_ids, np.int64)
+        self.moving_ids = np.asarray(moving_ids, np.int64)
+        if np.any(model.geom_bodyid[self.static_ids] != 0):
+            raise ValueError("frustum culling by fixed boxes is for static world-body geoms only")
+        self.geom_ids = np.concatenate([self.static_ids, self.moving_ids])
+        self.groups = model.geom_group[self.geom_ids].copy()
+        self.radii = model.geom_rbound[self.moving_ids] + self.MARGIN_M
+        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)  # (8, 3)
+        lo, hi = [], []
+        for g in self.static_ids:
+            rot = np.empty(9)
+            mujoco.mju_quat2Mat(rot, model.geom_quat[g])
+            box = model.geom_aabb[g]
+            world = (box[:3] + corners * box[3:]) @ rot.reshape(3, 3).T + model.geom_pos[g]
+            lo.append(world.min(axis=0))
+            hi.append(world.max(axis=0))
+        lo, hi = np.array(lo).reshape(-1, 3), np.array(hi).reshape(-1, 3)
+        self.centres, self.halves = (lo + hi) / 2, (hi - lo) / 2 + self.MARGIN_M
+        tan_v = math.tan(math.radians(model.cam_fovy[camera_id]) / 2) * self.MARGIN_TAN
+        tan_h = tan_v * width / height
+        # outward normals in camera coordinates (x right, y up, z backward): right, left, top, bottom, behind
+        self.normals_cam = np.array([[1, 0, tan_h], [-1, 0, tan_h], [0, 1, tan_v], [0, -1, tan_v], [0, 0, 1.0]])
+
+    def outside(self, data: mujoco.MjData) -> np.ndarray:
+        """(N + M,) bool: the geom (static ones first, then moving) lies wholly outside the camera's frustum now."""
+        rot = data.cam_xmat[self.camera_id].reshape(3, 3)  # columns: the camera's axes in the world
+        normals = self.normals_cam @ rot.T  # (5, 3), world
+        unit = normals / np.linalg.norm(normals, axis=1, keepdims=True)
+        cam = data.cam_xpos[self.camera_id]
+        boxes = (self.centres - cam) @ normals.T - self.halves @ np.abs(normals).T
+        spheres = (data.geom_xpos[self.moving_ids] - cam) @ unit.T - self.radii[:, None]
+        return np.concatenate([np.any(boxes > 0.0, axis=1), np.any(spheres > 0.0, axis=1)])
+
+
 class CameraRenderer:
     """Renders the gimbal camera into a preallocated RGB buffer, hiding the vehicle itself.
 
@@ -129,13 +191,24 @@ class CameraRenderer:
         Output size, px.
     segmentation : bool
         Render (object id, object type) instead of colour.
+    cull_geoms : ndarray of int, optional
+        Static world-body geoms (the town's tiles, ``World.cull_geoms``) that
+        are left out of a frame whose view frustum they do not meet
+        (:class:`FrustumCull`); none by default.
+    cull_moving : ndarray of int, optional
+        The same for geoms of moving bodies (``World.cull_moving``), tested by
+        their bounding spheres where they are at each frame.
     """
 
-    def __init__(self, model: mujoco.MjModel, camera_id: int, width: int, height: int, segmentation: bool = False) -> None:
+    def __init__(self, model: mujoco.MjModel, camera_id: int, width: int, height: int, segmentation: bool = False,
+                 cull_geoms=(), cull_moving=()) -> None:
         self.renderer = mujoco.Renderer(model, height, width)
         self.camera_id = camera_id
         self.option = mujoco.MjvOption()
         self.option.geomgroup[VEHICLE_GROUP] = 0
+        self.option.geomgroup[CULLED_GROUP] = 0
+        self.cull = (FrustumCull(model, camera_id, width, height, cull_geoms, cull_moving)
+                     if len(cull_geoms) or len(cull_moving) else None)
         if segmentation:
             self.renderer.enable_segmentation_rendering()
             self.buffer = np.empty((height, width, 2), np.int32)
@@ -147,7 +220,16 @@ class CameraRenderer:
 
     def render(self, data: mujoco.MjData) -> np.ndarray:
         """Render the current state; returns the internal buffer (overwritten by the next call)."""
-        self.renderer.update_scene(data, camera=self.camera_id, scene_option=self.option)
+        cull = self.cull
+        if cull is None:
+            self.renderer.update_scene(data, camera=self.camera_id, scene_option=self.option)
+        else:  # culled tiles sit in the hidden group only while the scene is built
+            groups = cull.model.geom_group
+            groups[cull.geom_ids[cull.outside(data)]] = CULLED_GROUP
+            try:
+                self.renderer.update_scene(data, camera=self.camera_id, scene_option=self.option)
+            finally:
+                groups[cull.geom_ids] = cull.groups
         return self.renderer.render(out=self.buffer)
 
     def close(self) -> None:

@@ -19,7 +19,7 @@ from . import models
 from .layout import build_town
 from .routes import random_walk_trajectory, scene_source, target_trajectory
 from .solids import Obstacles
-from .spec import GRAVITY, ROTOR_ANGLES_DEG, ROTOR_YAW_SIGN, SHADOW_BINS, Composition, build
+from .spec import GRAVITY, ROTOR_ANGLES_DEG, ROTOR_YAW_SIGN, SHADOW_BINS, VEHICLE_GROUP, Composition, build
 from .strike import Strike, check_start_position
 from .trajectory import PathTrajectory, TargetState
 
@@ -233,6 +233,13 @@ class World:
         self.uav_body = name(mujoco.mjtObj.mjOBJ_BODY, "uav")
         self.camera_id = name(mujoco.mjtObj.mjOBJ_CAMERA, "gimbal_cam")
         self.truth_camera_id = name(mujoco.mjtObj.mjOBJ_CAMERA, "truth_cam")
+        # what the camera leaves out of a frame it is not in (camera.cull): the static town's tiles, and the geoms
+        # of every moving body but the vehicle's own
+        cull = self.cfg.camera.cull
+        self.cull_geoms = (np.array([name(mujoco.mjtObj.mjOBJ_GEOM, g) for g in self.composition.static_geoms], int)
+                           if cull else np.zeros(0, int))
+        moving = (m.geom_bodyid != 0) & (m.geom_group != VEHICLE_GROUP)
+        self.cull_moving = np.flatnonzero(moving) if cull else np.zeros(0, int)
         self.target_body = name(mujoco.mjtObj.mjOBJ_BODY, "target")
         self.target_mocap = int(m.body_mocapid[self.target_body])
         self.target_geoms = np.flatnonzero(m.geom_bodyid == self.target_body)

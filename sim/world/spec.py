@@ -24,9 +24,11 @@ from . import models, textures, town_mesh
 from .layout import CAR_COLORS, Town, shadow_offset
 from .meshes import MeshBuilder, rot_z, sky_dome
 from .textures import ATLAS_CELLS, Atlas
+from .tiles import split_into_tiles
 
 GRAVITY = 9.81
 VEHICLE_GROUP = 3  # the vehicle's own geoms; hidden from the onboard camera
+CULLED_GROUP = 4  # static tiles outside the camera's view, while it builds its scene (never left set)
 ROTOR_ANGLES_DEG = (45.0, 135.0, 225.0, 315.0)  # X configuration, from +x (forward)
 ROTOR_YAW_SIGN = (-1.0, 1.0, -1.0, 1.0)  # reaction torque sign per unit thrust (CCW rotors push -z)
 # The airframe's shapes in the body frame (x forward, z up), m; sim.world.strike samples the same ones.
@@ -70,7 +72,7 @@ class Composition:
     distractor_people: list[str] = field(default_factory=list)
     movers: list[Mover] = field(default_factory=list)  # target first
     shadow_meshes: dict[str, list[str]] = field(default_factory=dict)  # shape -> mesh name per heading bin
-    static_geoms: list[str] = field(default_factory=list)  # merged static meshes, by material
+    static_geoms: list[str] = field(default_factory=list)  # static meshes by material (tiles: static_<material>_<i>)
 
 
 def _add_mesh(spec: mujoco.MjSpec, name: str, mb: MeshBuilder | tuple, normals: np.ndarray | None = None) -> None:
@@ -277,9 +279,15 @@ def build(cfg: SceneConfig, town: Town, rng: np.random.Generator, tex_rng: np.ra
     for material, mb in static.by_material.items():
         if len(mb) == 0:
             continue
-        _add_mesh(spec, f"static_{material}", mb)
-        _visual_geom(spec.worldbody, f"static_{material}", f"static_{material}", material, 0)
-        comp.static_geoms.append(f"static_{material}")
+        if not cfg.camera.cull:
+            _add_mesh(spec, f"static_{material}", mb)
+            _visual_geom(spec.worldbody, f"static_{material}", f"static_{material}", material, 0)
+            comp.static_geoms.append(f"static_{material}")
+            continue
+        for i, tile in enumerate(split_into_tiles(*mb.arrays())):
+            _add_mesh(spec, f"static_{material}_{i}", tile)
+            _visual_geom(spec.worldbody, f"static_{material}_{i}", f"static_{material}_{i}", material, 0)
+            comp.static_geoms.append(f"static_{material}_{i}")
 
     dome = sky_dome(SKY_RADIUS_M, SKY_BELOW_DEG, (0.0, 0.0, 1.0, 1.0))
     _add_mesh(spec, "sky_dome", dome, normals=np.tile([0.0, 0.0, -1.0], (len(dome[0]), 1)))

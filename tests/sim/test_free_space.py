@@ -53,7 +53,7 @@ def test_parked_cars_in_the_targets_lane_are_taken_away():
     assert len(removed) >= 1 and find_collision(curve, "car", layout) is None
     world = World(cfg)
     assert not any(np.allclose(pc.center, (0.0, 22.4), atol=0.05) for pc in world.town.parked_cars)
-    # World v2 merges the parked cars into one static mesh: it holds exactly the cars left in the layout
+    # World v2 merges the parked cars into one static mesh (cut into tiles): it holds exactly the cars left in the layout
     from sim.world import models
     from sim.world.textures import Atlas
 
@@ -61,8 +61,9 @@ def test_parked_cars_in_the_targets_lane_are_taken_away():
     models.add_atlas_cells(atlas, np.random.default_rng(0), [(1.0, 0.0, 0.0)], [(1.0, 0.0, 0.0)], [(0.0, 0.0, 0.0)],
                            (1.0, 0.0, 0.0))
     faces = [len(models.car_mesh(atlas, pc.style, 0).arrays()[2]) for pc in world.town.parked_cars]
-    mesh = world.model.geom_dataid[mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_GEOM, "static_car")]
-    assert world.model.mesh_facenum[mesh] == sum(faces)
+    tiles = [mujoco.mj_name2id(world.model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in world.composition.static_geoms
+             if n.startswith("static_car")]
+    assert tiles and sum(world.model.mesh_facenum[world.model.geom_dataid[g]] for g in tiles) == sum(faces)
 
 
 @pytest.mark.parametrize("scene", list_scene_names())

@@ -52,7 +52,7 @@ def test_a_camera_inside_a_town_canopy_sees_out_of_it_as_the_renderer_does(seed)
     place_behind_target(world, 10.0)
     target = world.data.xpos[world.target_body]
     trees = sorted(world.town.trees, key=lambda tr: np.hypot(*(np.array(tr.center) - target[:2])))[:6]
-    veg = world.model.geom("static_vegetation").id
+    veg = [world.model.geom(n).id for n in world.composition.static_geoms if n.startswith("static_vegetation")]
     looked = []
     for tree in trees:
         heights = tree.trunk_height + tree.canopy_radius * np.array([0.7, 0.5, 0.9, 0.3, 1.1])
@@ -71,8 +71,9 @@ def test_a_camera_inside_a_town_canopy_sees_out_of_it_as_the_renderer_does(seed)
     assert len(looked) >= 4 and max(seg for _, seg in looked) > 0.5, looked
 
 
-def _inside_mesh(model, data, geom: int, point: np.ndarray) -> bool:
-    """Whether ``point`` is inside a closed part of mesh ``geom``: most rays from it first meet a face from behind.
+def _inside_mesh(model, data, geoms: list[int], point: np.ndarray) -> bool:
+    """Whether ``point`` is inside a closed part of meshes ``geoms`` (the tiles of one town mesh): most rays from it
+    first meet a face from behind.
 
     (Parity would not do: a point inside two of a canopy's overlapping clumps crosses an even number of faces.)
     """
@@ -80,7 +81,12 @@ def _inside_mesh(model, data, geom: int, point: np.ndarray) -> bool:
     normal = np.zeros(3)
     from_behind = 0
     for d in directions / np.linalg.norm(directions, axis=1, keepdims=True):
-        if mujoco.mj_rayMesh(model, data, geom, point, d, normal) >= 0 and normal @ d > 0:
+        hits = []
+        for geom in geoms:
+            dist = mujoco.mj_rayMesh(model, data, geom, point, d, normal)
+            if dist >= 0:
+                hits.append((dist, float(normal @ d)))
+        if hits and min(hits)[1] > 0:
             from_behind += 1
     return from_behind > len(directions) // 2
 

@@ -1,5 +1,6 @@
 """World v2: meshes built in code, the merged town, animated movers, soft sun-cast shadows and image detail."""
 
+import dataclasses
 import math
 
 import cv2
@@ -100,7 +101,8 @@ def person_world():
 
 
 def test_town_is_a_handful_of_merged_meshes(small_scene):
-    world = World(small_scene)
+    # camera.cull = false: the town as merged meshes (the default cuts them into tiles, tests/sim/test_culling.py)
+    world = World(dataclasses.replace(small_scene, camera=dataclasses.replace(small_scene.camera, cull=False)))
     m = world.model
     static = [g for g in range(m.ngeom) if m.body_mocapid[m.geom_bodyid[g]] < 0 and m.geom_bodyid[g] == 0]
     assert 4 <= len(static) <= 8

@@ -43,33 +43,45 @@ def _texture(model, tex: int) -> np.ndarray:
     return cv2.resize(img, (TEXTURE_PX, TEXTURE_PX), interpolation=cv2.INTER_AREA)
 
 
-def _log_mesh(rec: "rr.RecordingStream", model, data, g: int) -> None:
-    """One static mesh geom (World v2 merges the town into one per material) as a textured Mesh3D."""
+def _tile_base(name: str) -> str:
+    """The merged mesh a static tile belongs to (``static_ground_12`` -> ``static_ground``); other names as they are."""
+    head, _, tail = name.rpartition("_")
+    return head if name.startswith("static_") and tail.isdigit() and head != "static" else name
+
+
+def _log_mesh(rec: "rr.RecordingStream", model, data, geoms: list[int], name: str) -> None:
+    """Static mesh geoms of one material (a town mesh's tiles, or one mesh) as one textured Mesh3D named ``name``."""
     import rerun as rr
 
-    mesh = int(model.geom_dataid[g])
-    name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g) or f"mesh{g}"
-    v0, nv = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
-    f0, nf = model.mesh_faceadr[mesh], model.mesh_facenum[mesh]
-    verts = model.mesh_vert[v0:v0 + nv] @ data.geom_xmat[g].reshape(3, 3).T + data.geom_xpos[g]
-    faces = model.mesh_face[f0:f0 + nf]
-    mat = int(model.geom_matid[g])
+    mat = int(model.geom_matid[geoms[0]])
     if mat >= 0 and (model.mat_rgba[mat, 3] < 1.0 or model.mat_emission[mat] > 0):
         return  # semi-transparent overlays (shadows) and the emissive sky dome would hide the 3-D view
-    t0 = model.mesh_texcoordadr[mesh]
     tex = int(model.mat_texid[mat, 1]) if mat >= 0 else -1
-    if t0 >= 0 and tex >= 0:
-        # texture coordinates are indexed per face corner: one vertex per distinct (position, uv) corner
-        uv = model.mesh_texcoord[t0:t0 + model.mesh_texcoordnum[mesh]][model.mesh_facetexcoord[f0:f0 + nf]].reshape(-1, 2)
-        corners = np.concatenate([verts[faces].reshape(-1, 3), uv], axis=1).astype(np.float32)
-        vertices, index = np.unique(corners, axis=0, return_inverse=True)
+    parts, textured = [], tex >= 0
+    for g in geoms:
+        mesh = int(model.geom_dataid[g])
+        v0, nv = model.mesh_vertadr[mesh], model.mesh_vertnum[mesh]
+        f0, nf = model.mesh_faceadr[mesh], model.mesh_facenum[mesh]
+        verts = model.mesh_vert[v0:v0 + nv] @ data.geom_xmat[g].reshape(3, 3).T + data.geom_xpos[g]
+        faces = model.mesh_face[f0:f0 + nf]
+        t0 = model.mesh_texcoordadr[mesh]
+        textured &= t0 >= 0
+        if textured:
+            # texture coordinates are indexed per face corner: one vertex per distinct (position, uv) corner
+            uv = model.mesh_texcoord[t0:t0 + model.mesh_texcoordnum[mesh]][model.mesh_facetexcoord[f0:f0 + nf]]
+            parts.append(np.concatenate([verts[faces].reshape(-1, 3), uv.reshape(-1, 2)], axis=1))
+        else:
+            parts.append(np.concatenate([verts[faces].reshape(-1, 3), np.zeros((3 * nf, 2))], axis=1))
+    vertices, index = np.unique(np.concatenate(parts).astype(np.float32), axis=0, return_inverse=True)
+    triangles = index.reshape(-1, 3).astype(np.uint32)
+    if textured:
         rec.log(f"{paths.STATIC}/{name}", rr.Mesh3D(vertex_positions=vertices[:, :3], vertex_texcoords=vertices[:, 3:],
-                                                    triangle_indices=index.reshape(-1, 3).astype(np.uint32),
-                                                    albedo_texture=_texture(model, tex)),
+                                                    triangle_indices=triangles, albedo_texture=_texture(model, tex)),
                 static=True)
     else:
-        rec.log(f"{paths.STATIC}/{name}", rr.Mesh3D(vertex_positions=verts, triangle_indices=faces,
-                                                    albedo_factor=_geom_colors(model, np.array([g]))[0]), static=True)
+        rec.log(f"{paths.STATIC}/{name}", rr.Mesh3D(vertex_positions=vertices[:, :3], triangle_indices=triangles,
+                                                    albedo_factor=_geom_colors(model, np.array(geoms[:1]))[0]),
+                static=True)
 
 
 def log_static_geometry(rec: "rr.RecordingStream", model, data, skip_root: int) -> None:
@@ -115,8 +127,12 @@ def log_static_geometry(rec: "rr.RecordingStream", model, data, skip_root: int) 
         rec.log(f"{paths.STATIC}/ellipsoids", rr.Ellipsoids3D(centers=data.geom_xpos[ell], half_sizes=sizes,
                                                              quaternions=quats[ell], colors=_geom_colors(model, ell),
                                                              fill_mode="solid"), static=True)
+    meshes: dict[str, list[int]] = {}  # World v2 merges the town into one mesh per material, cut into tiles
     for g in np.flatnonzero(static & (model.geom_type == kinds.mjGEOM_MESH)):
-        _log_mesh(rec, model, data, int(g))
+        name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, int(g)) or f"mesh{g}"
+        meshes.setdefault(_tile_base(name), []).append(int(g))
+    for name, geoms in meshes.items():
+        _log_mesh(rec, model, data, geoms, name)
     cyl = np.concatenate([groups[kinds.mjGEOM_CYLINDER], groups[kinds.mjGEOM_CAPSULE]])
     if cyl.size:
         rec.log(f"{paths.STATIC}/cylinders", rr.Cylinders3D(centers=data.geom_xpos[cyl], radii=model.geom_size[cyl, 0],

@@ -45,6 +45,8 @@ NANOTRACK = "nanotrack"
 APPEARANCE_CHECKED = ("mil",)
 
 TRACKER_NAMES = tuple(CPCF_FAMILY) + tuple(CF_PEERS) + (NANOTRACK,) + tuple(OPENCV_TRACKERS)
+# adapters for a third-party build that replaces this project's OpenCV (both install cv2): listed as optional
+OPTIONAL = tuple(n for n, (_, package) in OPENCV_TRACKERS.items() if package != "opencv-python-headless")
 
 DESCRIPTIONS = {
     "cpcf": f"CPCF ({DEFAULT_CPCF_VARIANT} variant): consistency-pursued correlation filter",

@@ -25,7 +25,7 @@ class TrackerListing:
     """One line of the listing."""
 
     name: str  # the spec that names it
-    source: str  # "built-in", "internal", "entry point"
+    source: str  # "built-in", "optional" (a built-in adapter for another OpenCV build), "internal", "entry point"
     buildable: bool
     note: str  # what it is, or why it cannot be built
 
@@ -49,7 +49,8 @@ def list_trackers(build_plugins: bool = True) -> list[TrackerListing]:
     rows = []
     for name in registry.TRACKER_NAMES:
         reason = registry.unavailable_reason(name)
-        rows.append(TrackerListing(name=name, source="built-in", buildable=reason is None,
+        rows.append(TrackerListing(name=name, source="optional" if name in registry.OPTIONAL else "built-in",
+                                   buildable=reason is None,
                                    note=reason or registry.DESCRIPTIONS.get(name, "")))
     rows.append(TrackerListing(name=ORACLE, source="internal", buildable=True,
                                note="the projected ground-truth box (closed loop only: run, export, sweeps)"))

@@ -116,8 +116,15 @@ def test_trackers_lists_builtins_the_oracle_and_entry_points_with_buildability(t
         "follower": f"{PLUGINS}:Follower", "needs_weights": f"{PLUGINS}:failing_factory",
         "mil": f"{PLUGINS}:Follower"})))
     assert main(["trackers"]) == 0
-    rows = {line.split()[0]: line for line in capsys.readouterr().out.splitlines()[1:-1]}
+    lines = capsys.readouterr().out.splitlines()[1:-1]
+    rows = {line.split()[0]: line for line in lines}
+    builtin = {line.split()[0]: line.split()[1:3] for line in lines if line.split()[1] in ("built-in", "optional")}
     assert rows["cpcf"].split()[1:3] == ["built-in", "yes"]
+    # every built-in builds here; the adapters for OpenCV's contrib build (which replaces cv2) are optional
+    from tracker import registry
+    assert {n: builtin[n] for n in registry.TRACKER_NAMES if n not in registry.OPTIONAL} == {
+        n: ["built-in", "yes"] for n in registry.TRACKER_NAMES if n not in registry.OPTIONAL}
+    assert set(registry.OPTIONAL) == {"csrt_opencv", "kcf_opencv"} and builtin["kcf_opencv"][0] == "optional"
     assert rows["oracle"].split()[1:2] == ["internal"]
     assert rows["follower"].split()[1:4] == ["entry", "point", "yes"]
     assert "uavtrack-test-plugin 1.0: tests.tracker.plugin_trackers:Follower" in rows["follower"]

@@ -62,9 +62,11 @@ def sweep_costs(sweep, out: Path, cn_table="auto") -> dict | None:
     dict or None
         The calibration record: ``cost_ms`` ({tracker: ms}), ``scene``,
         ``params`` and ``seed`` (where it was measured), ``frames`` and
-        ``warmup``.
+        ``warmup``; ``failed`` ({tracker: one line}) names the trackers that
+        failed while calibrated.
     """
     from sim.loop.calibration import calibrate_cost_ms
+    from tracker.errors import TrackerFailed
 
     out = Path(out)
     cell = None
@@ -80,7 +82,11 @@ def sweep_costs(sweep, out: Path, cn_table="auto") -> dict | None:
                                "cost_ms": {}}
     missing = [t for t in sweep.trackers if t not in data["cost_ms"]]
     for tracker in missing:
-        data["cost_ms"][tracker] = calibrate_cost_ms(cfg, tracker, cn_table=cn_table)
+        try:
+            data["cost_ms"][tracker] = calibrate_cost_ms(cfg, tracker, cn_table=cn_table)
+            data.get("failed", {}).pop(tracker, None)
+        except TrackerFailed as exc:  # no cost: each of its runs calibrates again and ends tracker_failed
+            data.setdefault("failed", {})[tracker] = str(exc)
         _write(out / FILE, data)  # each as it is measured: a stopped sweep keeps the ones it has
     return data
 

@@ -29,7 +29,7 @@ from ..sensors.truth import GroundTruth
 from ..world import World
 from .frame_interval import vehicle_state
 from .oracle import Oracle
-from .tracker_process import InlineTracker, TrackerProcess, TrackerProcessConfig
+from .tracker_process import InlineTracker, SeamError, TrackerProcess, TrackerProcessConfig, tracker_failure
 
 
 def calibrate_cost_ms(cfg: SceneConfig, tracker: str, cn_table="auto") -> float:
@@ -51,6 +51,10 @@ def calibrate_cost_ms(cfg: SceneConfig, tracker: str, cn_table="auto") -> float:
     ------
     TrackerInputError
         The tracker refused a frame (``frame`` names it); the flight would fail the same way.
+    TrackerFailed
+        The tracker's own failure on a calibration frame (an exception, a
+        malformed result, a dead or silent process), named as a run names it
+        (:func:`~sim.loop.tracker_process.tracker_failure`).
     """
     o = cfg.onboard
     source = classify_tracker(tracker, allow_oracle=True)  # a user's module is imported in its own process only
@@ -88,15 +92,19 @@ def calibrate_cost_ms(cfg: SceneConfig, tracker: str, cn_table="auto") -> float:
                 state = vehicle_state(world, t)
                 box = truth.measure(world.data, state.cam_pos, state.cam_rot, world.target_state(t)).box
             init = box if k == 0 else None
-            if oracle:
-                seam.submit(k, frame, init, truth_box=box)
-            else:
-                seam.submit(k, frame, init)
             try:
+                if oracle:
+                    seam.submit(k, frame, init, truth_box=box)
+                else:
+                    seam.submit(k, frame, init)
                 _, seconds = seam.collect()
             except TrackerInputError as exc:
                 exc.frame = k
                 raise
+            except SeamError:  # the calibration's own misuse of its seam: a fault of the testbed
+                raise
+            except Exception as exc:  # noqa: BLE001 - whatever the tracker's code did is the tracker's failure
+                raise tracker_failure(tracker, k, exc, init=k == 0, t=t) from exc
             if k > o.calibration_warmup:
                 times.append(seconds)
         return 1e3 * statistics.median(times)

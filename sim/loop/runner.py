@@ -205,8 +205,11 @@ class ClosedLoop:
         duration = opt.duration_s if opt.duration_s is not None else cfg.duration_s
         n_frames = int(round(duration * r.camera_hz))
         self._unfinished: list[_Exposure] = []  # frames captured whose rows are not recorded yet, oldest first
+        calibration_failure = None
         try:
             self._onboard = self._onboard_timeline()
+        except TrackerFailed as exc:  # while its cost was calibrated: the run ends before its first frame
+            calibration_failure, self._onboard = exc, OnboardTimeline(cfg, cost_ms=math.nan)
         except BaseException:
             self._close()
             raise
@@ -224,7 +227,11 @@ class ClosedLoop:
             self._close()
             raise
         rec.tracker_features = list(self.tracking.features)
-        rec.onboard = self._onboard.describe() if self._onboard.active else None
+        rec.onboard = self._onboard.describe() if self._onboard.active and calibration_failure is None else None
+        if calibration_failure is not None:
+            rec.error = f"TrackerFailed: {calibration_failure} (calibrating its onboard cost)"
+            self._close()
+            return rec
         try:
             for k in range(n_frames):
                 if self.stop_requested:

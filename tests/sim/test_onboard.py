@@ -377,3 +377,25 @@ def test_the_onboard_study_flies_the_five_trackers_at_four_speeds_on_fast_motion
     if "nanotrack" in TRACKER_NAMES:
         sw = load_sweep(path)
         assert len(sw.runs()) == 5 * 4 * 20 and sw.swept == ("onboard.speed_factor", "onboard.timing")
+
+
+@pytest.mark.rendering
+def test_a_tracker_that_fails_while_its_cost_is_calibrated_ends_the_run_tracker_failed(tmp_path):
+    from sim.experiments import stats
+    from sim.experiments.onboard_costs import sweep_costs
+    from sim.experiments.sweep import load_sweep
+
+    quits = "tests.sim.hostile_trackers:QuitWhenLost"  # raises on its 5th update: inside the calibration's frames
+    cfg = _scene(**{"onboard.timing": "compute"})
+    rec = ClosedLoop(cfg, RunOptions(tracker=quits, duration_s=1.0)).run()
+    assert rec.error.startswith("TrackerFailed: ") and "lost it, giving up" in rec.error
+    assert "calibrating its onboard cost" in rec.error and len(rec) == 0
+    summary = write_summary(rec, tmp_path / "run")
+    assert stats.outcome({"summary": summary, "error": rec.error}) == stats.TRACKER_FAILED
+    # a sweep keeps the costs of the others and names the failure; its runs then fail the same way, one by one
+    p = tmp_path / "onb.toml"
+    p.write_text(f'name = "onb"\nbase_scene = "chase_car"\ntrackers = ["oracle", "{quits}"]\nbaseline = "oracle"\n'
+                 'seeds = [1]\nduration_s = 0.5\n[grid]\n"onboard.timing" = ["compute"]\n'
+                 '"camera.width" = [160]\n"camera.height" = [120]\n')
+    data = sweep_costs(load_sweep(p), tmp_path)
+    assert set(data["cost_ms"]) == {"oracle"} and "lost it, giving up" in data["failed"][quits]

@@ -178,22 +178,11 @@ def write_report(sweep: Sweep, records: list[dict], out: Path, planned: int | No
     lines += _survival_section(sweep, records, params, out)
     lines += _resolution_lines(sweep, rows)
     lines += _power_lines(sweep, records, rows)
-    if crashed:
-        lines += ["## Crashed runs", "",
-                  "Counted as failures over their planned frames (see the rule above), and as a loss at the crash in "
-                  "the survival curves.", "", "| tracker | seed | parameters | frames flown | struck | error |",
-                  "|---|---|---|---|---|---|"]
-        lines += [f"| `{r['tracker']}` | {r['seed']} | {r['params']} | {r['summary'].get('frames')}/"
-                  f"{r['summary'].get('frames_planned')} | {_struck_text(r)} | {r.get('error')} |" for r in crashed]
-        lines.append("")
-    if tracker_failed:
-        lines += ["## Runs their tracker ended", "",
-                  "The tracker raised, returned something that is not a box, its process died, or it gave no answer "
-                  "in time. Counted as failures over their planned frames, as crashes are.", "",
-                  "| tracker | seed | parameters | frames flown | reason |", "|---|---|---|---|---|"]
-        lines += [f"| `{r['tracker']}` | {r['seed']} | {r['params']} | {r['summary'].get('frames')}/"
-                  f"{r['summary'].get('frames_planned')} | {r.get('error')} |" for r in tracker_failed]
-        lines.append("")
+    lines += _ended_runs_table("Crashed runs", "Counted as failures over their planned frames (see the rule above), "
+                               "and as a loss at the crash in the survival curves.", crashed, ("struck", "error"))
+    lines += _ended_runs_table("Runs their tracker ended", "The tracker raised, returned something that is not a "
+                               "box, its process died, or it gave no answer in time. Counted as failures over their "
+                               "planned frames, as crashes are.", tracker_failed, ("reason",))
     if errors:
         lines += ["## Failed runs (errors)", "",
                   "Runs that failed for a reason other than the flight (an exception in the code, a missing asset, a "
@@ -279,6 +268,19 @@ def _struck_text(rec: dict) -> str:
     if not strike:
         return "-"
     return f"{strike['what']} ({strike['kind']}) at {strike['t_s']:.2f} s"
+
+
+def _ended_runs_table(title: str, intro: str, ended: list[dict], last: tuple[str, ...]) -> list[str]:
+    """One row per run that ended early (crashed, or its tracker failed), with what ended it; none: no section."""
+    if not ended:
+        return []
+    heads = ("tracker", "seed", "parameters", "frames flown") + last
+    lines = [f"## {title}", "", intro, "", "| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
+    for r in ended:
+        tail = ([_struck_text(r)] if "struck" in last else []) + [str(r.get("error"))]
+        lines.append(f"| `{r['tracker']}` | {r['seed']} | {r['params']} | {r['summary'].get('frames')}/"
+                     f"{r['summary'].get('frames_planned')} | " + " | ".join(tail) + " |")
+    return lines + [""]
 
 
 def _crash_rule_lines(crashed: list[dict]) -> list[str]:

@@ -23,6 +23,9 @@ Columns:
 Under the table, for each simulated column: Kendall's tau between the ranking by mean AUC on real frames and
 on simulated ones, with a 95 % percentile bootstrap interval that resamples the sequences of both sets, each
 independently (2000 resamples). With five trackers tau moves in steps of 0.2, so read the interval, not the point.
+For the matched column, a table by UAV123 attribute (each scene lists those it exercises): tau between the real
+ranking and the ranking over the matched scenes with that attribute, and the trackers whose rank moves by 3 or
+more (``by_attribute`` in the JSON).
 
 Writes ``OUT.md`` (the table) and ``OUT.json`` (every per-sequence figure; ``kendall_tau[column]`` =
 ``{tau, low, high, n_trackers, n_sequences: {real, sim}}``) when ``--out`` is given.
@@ -240,6 +243,49 @@ def tau_record(real: dict, sim: dict, trackers: list[str], rng: np.random.Genera
             "n_sequences": {"real": len(real_seqs), "sim": len(sim_seqs)}}
 
 
+def ranks(mean_auc: dict[str, float]) -> dict[str, int]:
+    """Each tracker's rank by mean AUC, 1 = best."""
+    order = sorted(mean_auc, key=lambda t: -mean_auc[t])
+    return {t: order.index(t) + 1 for t in mean_auc}
+
+
+def attribute_rows(real: dict, sim: dict, trackers: list[str], attributes: dict[str, tuple[str, ...]],
+                   flip_ranks: int = 3) -> list[dict]:
+    """Where the matched simulation ranks trackers as the real clips do, attribute by attribute.
+
+    For each UAV123 attribute that some simulated sequences exercise (``attributes``: sequence -> the
+    attributes its scene lists), Kendall's tau between the ranking by mean AUC over the real sequences
+    (all of them: their attributes are not in the shared data) and the ranking over those simulated
+    sequences alone, and the trackers whose rank moves by at least ``flip_ranks``.
+
+    Returns
+    -------
+    list of dict
+        ``{"attribute", "sequences", "tau", "flips": [(tracker, real rank, sim rank)]}``, by attribute name.
+    """
+    real_mean = {t: float(np.mean([v["auc"] for v in real[t].values()])) for t in trackers}
+    real_rank = ranks(real_mean)
+    rows = []
+    for attribute in sorted({a for v in attributes.values() for a in v}):
+        seqs = sorted(s for s, v in attributes.items() if attribute in v and s in next(iter(sim.values())))
+        if not seqs:
+            continue
+        sim_mean = {t: float(np.mean([sim[t][s]["auc"] for s in seqs])) for t in trackers}
+        sim_rank = ranks(sim_mean)
+        tau = float(kendalltau([real_mean[t] for t in trackers], [sim_mean[t] for t in trackers]).statistic)
+        flips = sorted(((t, real_rank[t], sim_rank[t]) for t in trackers
+                        if abs(real_rank[t] - sim_rank[t]) >= flip_ranks), key=lambda f: -abs(f[1] - f[2]))
+        rows.append({"attribute": attribute, "sequences": seqs, "tau": tau, "flips": flips})
+    return rows
+
+
+def _scene_attributes(sequences) -> dict[str, tuple[str, ...]]:
+    """The UAV123 attributes each exported scene lists (a sequence is named after its scene)."""
+    from scenes.loader import load_scene
+
+    return {s: load_scene(s).attributes for s in sequences}
+
+
 def _write(args, trackers: list[str], real: dict, sims: dict[str, dict], scores_from: str | None,
            matched_from: str | None = None) -> int:
     """The table from the scores and the study folders; OUT.md and OUT.json when ``--out`` is given.
@@ -277,6 +323,17 @@ def _write(args, trackers: list[str], real: dict, sims: dict[str, dict], scores_
                      f"{SIM_COLUMNS[key]} ({k['n_sequences']['sim']} sequences) frames over {k['n_trackers']} "
                      f"trackers: **{k['tau']:+.2f}** (95 % bootstrap interval over sequences {k['low']:+.2f} to "
                      f"{k['high']:+.2f}).")
+    by_attribute = []
+    if "sim_uav123" in sims:
+        sim = sims["sim_uav123"]
+        by_attribute = attribute_rows(real, sim, trackers, _scene_attributes(next(iter(sim.values()))))
+        lines += ["", "By UAV123 attribute, on the matched scenes that list it: Kendall's tau between the real "
+                  "ranking (all real clips) and the ranking over those scenes alone, and the trackers whose rank "
+                  "moves by 3 or more (real rank -> simulated rank).", "",
+                  "| attribute | scenes | tau | rank moves of 3 or more |", "|---|---|---|---|"]
+        for row in by_attribute:
+            flips = ", ".join(f"`{t}` {a} -> {b}" for t, a, b in row["flips"]) or "none"
+            lines.append(f"| {row['attribute']} | {len(row['sequences'])} | {row['tau']:+.2f} | {flips} |")
     table = "\n".join(lines)
     print("\n" + table)
     if args.out:
@@ -286,6 +343,7 @@ def _write(args, trackers: list[str], real: dict, sims: dict[str, dict], scores_
         out.with_suffix(".json").write_text(json.dumps(
             {"real": real, **sims, "scores_from": scores_from,
              **({"sim_uav123_from": matched_from} if "sim_uav123" in sims else {}), "kendall_tau": taus,
+             "by_attribute": by_attribute,
              "studies": {k: {"level": lv, "figures": {t: list(f) for t, f in figs.items()}}
                          for k, (lv, figs) in study_figs.items()}}, indent=1))
     return 0

@@ -241,9 +241,11 @@ class InlineTracker:
         """
         if self._closed:
             raise SeamError(f"tracker {self.name!r} is closed")
+        view = frame.view()
+        view.flags.writeable = False  # the buffer is the log's and the next frame's: a tracker only reads it
         t0 = time.perf_counter()
         try:
-            result = track_one(self.tracker, frame, init_box)
+            result = track_one(self.tracker, view, init_box)
         except Exception as exc:  # noqa: BLE001 - raised at the matching collect, like the child's
             self._done.append((k, None, time.perf_counter() - t0, exc))
             return

@@ -357,3 +357,32 @@ def test_nothing_survives_the_parent(how):
         parent.stderr.close()
     assert _wait_until(lambda: _gone(info["pid"]), 5.0), "tracker child outlived its parent"
     assert _wait_until(lambda: not any(_shm_exists(n) for n in info["shm"]), 5.0), "shared memory outlived its owner"
+
+
+class _WritesIntoItsFrame:
+    """A tracker that blanks the frame it is handed (as one that draws on it would)."""
+
+    def initialize(self, frame, box):
+        frame[:] = 0
+        return TrackResult(box=np.asarray(box, float), score=1.0)
+
+    update = lambda self, frame: self.initialize(frame, (1, 1, 4, 4))  # noqa: E731
+
+
+def test_an_in_process_tracker_gets_a_read_only_frame_and_the_buffer_is_kept():
+    frame = np.full((24, 32, 3), 77, np.uint8)
+    seam = InlineTracker(_WritesIntoItsFrame(), spec="writer")
+    seam.submit(0, frame, (2, 2, 8, 8))
+    with pytest.raises(ValueError, match="read-only"):
+        seam.collect()  # its own error, so the loop counts it as the tracker's failure
+    assert frame.flags.writeable and np.all(frame == 77)  # the buffer the log and the next frame share
+
+
+@pytest.mark.parametrize("name", ["cpcf", "srdcf", "kcf", "fdsst", "staple", "bacf", "strcf", "nanotrack", "mil"])
+def test_built_in_trackers_track_from_read_only_frames(name):
+    frames, boxes = moving_target_sequence(n_frames=6)
+    seam = InlineTracker(create_tracker(name, cn_table=None), spec=name)
+    for k, frame in enumerate(frames):
+        seam.submit(k, frame, boxes[0] if k == 0 else None)
+        result, _ = seam.collect()
+        assert np.all(np.isfinite(result.box))

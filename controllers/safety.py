@@ -56,6 +56,14 @@ class Airspace:
     roofs: np.ndarray
     discs: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
 
+    def __post_init__(self) -> None:
+        # the discs in order of x, for the window a segment can reach (disc_top's prefilter)
+        d = np.asarray(self.discs, float).reshape(-1, 4)
+        order = np.argsort(d[:, 0], kind="stable")
+        object.__setattr__(self, "_by_x", d[order])
+        object.__setattr__(self, "_xs", d[order, 0].copy())
+        object.__setattr__(self, "_widest", float(d[:, 2].max()) if len(d) else 0.0)
+
     @classmethod
     def open_field(cls, half_extent_m: float) -> "Airspace":
         """A square ground of half side ``half_extent_m`` with no buildings."""
@@ -78,11 +86,20 @@ class Airspace:
         -inf when it meets none. The distance is exact along the segment,
         so a trunk between two samples of a long path is not missed.
         """
-        d = self.discs
-        if not len(d):
+        if not len(self._xs):
             return -math.inf
         start_xy = np.asarray(start_xy, float)
-        seg = np.asarray(end_xy, float) - start_xy
+        end_xy = np.asarray(end_xy, float)
+        # only discs whose centre lies within the widest radius (plus the margin) of the segment's box can meet it
+        reach = self._widest + margin_m
+        (x0, y0), (x1, y1) = start_xy.tolist(), end_xy.tolist()
+        lo = int(np.searchsorted(self._xs, min(x0, x1) - reach, side="left"))
+        hi = int(np.searchsorted(self._xs, max(x0, x1) + reach, side="right"))
+        d = self._by_x[lo:hi]
+        d = d[(d[:, 1] >= min(y0, y1) - reach) & (d[:, 1] <= max(y0, y1) + reach)]
+        if not len(d):
+            return -math.inf
+        seg = end_xy - start_xy
         rel = d[:, :2] - start_xy[None, :]
         n2 = float(seg @ seg)
         u = np.clip(rel @ seg / n2, 0.0, 1.0) if n2 > 0 else np.zeros(len(d))

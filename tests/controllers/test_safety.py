@@ -1,5 +1,6 @@
 """The safety envelope's floor over every static obstacle: buildings, and trees, parked cars and poles as discs."""
 
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -76,3 +77,27 @@ def test_avoid_selects_which_solids_the_floor_rule_knows():
             ra = a.apply(np.array(sp), np.zeros(3), np.array(here), np.zeros(3), _DT)
             rb = b.apply(np.array(sp), np.zeros(3), np.array(here), np.zeros(3), _DT)
             assert all(np.array_equal(x, y) for x, y in zip(ra, rb))
+
+
+def test_disc_top_with_its_window_gives_the_exhaustive_answer():
+    # the prefilter (discs within the widest radius of the segment's box) must not change a single answer
+    rng = np.random.default_rng(7)
+    discs = np.column_stack([rng.uniform(-200, 200, 400), rng.uniform(-200, 200, 400), rng.uniform(0.2, 4.0, 400),
+                             rng.uniform(1.0, 12.0, 400)])
+    airspace = Airspace(np.array([-250.0, 250.0, -250.0, 250.0]), np.zeros((0, 4)), np.zeros(0), discs)
+
+    def exhaustive(start, end, margin):
+        seg, rel = end - start, discs[:, :2] - start
+        u = np.clip(rel @ seg / (seg @ seg), 0.0, 1.0) if seg @ seg > 0 else np.zeros(len(discs))
+        gap = rel - u[:, None] * seg
+        hit = np.einsum("ij,ij->i", gap, gap) < (discs[:, 2] + margin) ** 2
+        return float(discs[hit, 3].max()) if hit.any() else -math.inf
+
+    answers = []
+    for _ in range(3000):
+        start = rng.uniform(-210, 210, 2)
+        end = start + rng.normal(0.0, 10.0, 2) * (rng.random() < 0.95)  # some zero-length segments
+        margin = float(rng.choice([0.0, 1.5, 3.0]))
+        answers.append(airspace.disc_top(start, end, margin))
+        assert answers[-1] == exhaustive(start, end, margin)
+    assert sum(np.isfinite(answers)) > 300  # the case is exercised: many segments meet a disc

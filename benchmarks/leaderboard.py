@@ -261,18 +261,21 @@ def attribute_rows(real: dict, sim: dict, trackers: list[str], attributes: dict[
     Returns
     -------
     list of dict
-        ``{"attribute", "sequences", "tau", "flips": [(tracker, real rank, sim rank)]}``, by attribute name.
+        ``{"attribute", "sequences", "tau", "flips": [(tracker, real rank, sim rank)]}``, by attribute name;
+        ``tau`` is None where the trackers tie on those sequences.
     """
     real_mean = {t: float(np.mean([v["auc"] for v in real[t].values()])) for t in trackers}
     real_rank = ranks(real_mean)
+    scored = set.intersection(*(set(sim[t]) for t in trackers))  # sequences every tracker was scored on
     rows = []
     for attribute in sorted({a for v in attributes.values() for a in v}):
-        seqs = sorted(s for s, v in attributes.items() if attribute in v and s in next(iter(sim.values())))
+        seqs = sorted(s for s, v in attributes.items() if attribute in v and s in scored)
         if not seqs:
             continue
         sim_mean = {t: float(np.mean([sim[t][s]["auc"] for s in seqs])) for t in trackers}
         sim_rank = ranks(sim_mean)
         tau = float(kendalltau([real_mean[t] for t in trackers], [sim_mean[t] for t in trackers]).statistic)
+        tau = tau if math.isfinite(tau) else None  # every tracker tied: no ranking to compare
         flips = sorted(((t, real_rank[t], sim_rank[t]) for t in trackers
                         if abs(real_rank[t] - sim_rank[t]) >= flip_ranks), key=lambda f: -abs(f[1] - f[2]))
         rows.append({"attribute": attribute, "sequences": seqs, "tau": tau, "flips": flips})
@@ -280,10 +283,16 @@ def attribute_rows(real: dict, sim: dict, trackers: list[str], attributes: dict[
 
 
 def _scene_attributes(sequences) -> dict[str, tuple[str, ...]]:
-    """The UAV123 attributes each exported scene lists (a sequence is named after its scene)."""
-    from scenes.loader import load_scene
+    """The UAV123 attributes each exported scene lists (a sequence is named after its scene; others have none)."""
+    from scenes.loader import SceneError, load_scene
 
-    return {s: load_scene(s).attributes for s in sequences}
+    out = {}
+    for s in sequences:
+        try:
+            out[s] = load_scene(s).attributes
+        except SceneError:
+            print(f"leaderboard: sequence {s!r} is no shipped scene: left out of the table by attribute", flush=True)
+    return out
 
 
 def _write(args, trackers: list[str], real: dict, sims: dict[str, dict], scores_from: str | None,
@@ -333,7 +342,8 @@ def _write(args, trackers: list[str], real: dict, sims: dict[str, dict], scores_
                   "| attribute | scenes | tau | rank moves of 3 or more |", "|---|---|---|---|"]
         for row in by_attribute:
             flips = ", ".join(f"`{t}` {a} -> {b}" for t, a, b in row["flips"]) or "none"
-            lines.append(f"| {row['attribute']} | {len(row['sequences'])} | {row['tau']:+.2f} | {flips} |")
+            tau = "n/a (tied)" if row["tau"] is None else f"{row['tau']:+.2f}"
+            lines.append(f"| {row['attribute']} | {len(row['sequences'])} | {tau} | {flips} |")
     table = "\n".join(lines)
     print("\n" + table)
     if args.out:

@@ -158,7 +158,7 @@ def main() -> int:
         world = World(cfg)
         K = intrinsics_of(cfg)
         check_gl(world.model, K.width, K.height)
-        camera = CameraRenderer(world.model, world.camera_id, K.width, K.height)
+        camera = CameraRenderer.for_world(world, K.width, K.height)
         truth = GroundTruth(world.model, world.target_body, world.target_geoms, world.truth_camera_id, K)
         world_s = time.perf_counter() - t_start
         proc.wait_ready()

@@ -204,7 +204,7 @@ def scene_frames(name: str, n: int, closed_loop: bool, size_samples: int = 0) ->
     from sim.world import World, place_behind_target
 
     world = World(cfg)
-    cam = CameraRenderer(world.model, world.camera_id, cfg.camera.width, cfg.camera.height)
+    cam = CameraRenderer.for_world(world, cfg.camera.width, cfg.camera.height)
     frames = []
     for t in np.linspace(2.0, cfg.duration_s - 2.0, n):
         place_behind_target(world, float(t))

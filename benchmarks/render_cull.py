@@ -4,12 +4,13 @@ Usage: python benchmarks/render_cull.py [--scenes chase_car,occlusion,vibration]
        [--repeats 3]
 
 For each scene: flies it closed loop with the oracle tracker for
-``--seconds`` (``camera.cull = true``, the default), keeping the full
-physics state at ``--frames`` exposures spread over the flight. Then, in
-this process, it builds the same scene with ``camera.cull = false`` (five
-merged town meshes drawn whole: the drawing before tiles) and renders each
-kept state both ways, alternating, ``--repeats`` times. Prints per scene
-the median colour-pass time each way (wall, and the CPU time of all the
+``--seconds`` (``camera.cull = true``, the default), keeping the state
+(vehicle, gimbal, mocap poses, time) at ``--frames`` of the camera's renders
+spread over the flight. Then, in this process, it builds the same scene with
+``camera.cull = false`` (one merged mesh per material, everything drawn: the
+drawing before tiles) and renders each kept state both ways (the movers'
+animation replayed at its time), alternating, ``--repeats`` times. Prints per
+scene the median colour-pass time each way (wall, and the CPU time of all the
 renderer's threads, which varies less on a shared machine; ms) and their
 ratios (target: culled / whole <= 0.5 at 640x480), the drawn geoms, and the
 median and lowest PSNR between the two pictures of the same state (target:
@@ -35,7 +36,7 @@ from sim.loop.runner import ClosedLoop, RunOptions  # noqa: E402
 from sim.sensors.camera import CameraRenderer  # noqa: E402
 from sim.world import World  # noqa: E402
 
-_STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
+_STATE = mujoco.mjtState.mjSTATE_INTEGRATION  # qpos, qvel, actuators, mocap poses, time
 
 
 class _Recorder:
@@ -51,7 +52,7 @@ class _Recorder:
         if self.calls in self.keep:
             state = np.empty(mujoco.mj_stateSize(self.model, _STATE))
             mujoco.mj_getState(self.model, data, state, _STATE)
-            self.states.append(state)
+            self.states.append((float(data.time), state))
         self.calls += 1
         return self.renderer.render(data)
 
@@ -59,8 +60,8 @@ class _Recorder:
         self.renderer.close()
 
 
-def flown_states(scene: str, seconds: float, frames: int) -> list[np.ndarray]:
-    """Full physics states at ``frames`` exposures of an oracle-flown run, spread evenly."""
+def flown_states(scene: str, seconds: float, frames: int) -> list[tuple[float, np.ndarray]]:
+    """(sim time s, integration state) at ``frames`` of the camera's renders in an oracle-flown run, spread evenly."""
     cfg = load_scene(scene)
     n = int(round(seconds * cfg.rates.camera_hz))
     keep = set(np.linspace(0, n - 1, frames).round().astype(int).tolist())
@@ -81,17 +82,17 @@ def compare(scene: str, states: list[np.ndarray], repeats: int) -> dict:
     for cull in (True, False):
         cfg = load_scene(scene, {"camera.cull": cull})
         world = World(cfg)
-        cam = CameraRenderer(world.model, world.camera_id, cfg.camera.width, cfg.camera.height,
-                             cull_geoms=world.cull_geoms, cull_moving=world.cull_moving)
+        cam = CameraRenderer.for_world(world, cfg.camera.width, cfg.camera.height)
         ways[cull] = (world, cam)
     times, cpu = {True: [], False: []}, {True: [], False: []}
     drawn = {True: [], False: []}
     pictures = {True: [], False: []}
     for rep in range(repeats):
-        for state in states:
+        for t, state in states:
             for cull in ((True, False) if rep % 2 == 0 else (False, True)):
                 world, cam = ways[cull]
-                mujoco.mj_setState(world.model, world.data, state, _STATE)
+                world.update_kinematics(t)  # the movers' animation in the model (limbs, shadow outlines)
+                mujoco.mj_setState(world.model, world.data, state, _STATE)  # the vehicle, gimbal and mocap poses
                 mujoco.mj_forward(world.model, world.data)
                 c0, t0 = time.process_time(), time.perf_counter()
                 img = cam.render(world.data)

@@ -42,7 +42,7 @@ def measure(scene: str, w: int, h: int, frames: int, shadows: str | None) -> dic
     t_build = time.perf_counter()
     world = World(cfg)
     t_build = time.perf_counter() - t_build
-    cam = CameraRenderer(world.model, world.camera_id, w, h)
+    cam = CameraRenderer.for_world(world, w, h)
     truth = GroundTruth(world.model, world.target_body, world.target_geoms, world.truth_camera_id,
                         Intrinsics.from_fov(w, h, cfg.camera.hfov_deg))
     colour, cpu, seg, drawn = [], [], [], []

@@ -360,7 +360,8 @@ class MeasurementJudge:
         (``recover_confidence``); within reach of the estimate at the loss at
         the target's top speed ("gate"); a box whose size at its range agrees
         with the target's size while it was tracked and is at least
-        ``recover_min_size_fraction`` of the prior's size ("size"); then it
+        ``recover_min_size_fraction`` of the prior's size and
+        ``min_extent_of_first`` of the first fix's ("size"); then it
         joins the candidate track (a new one when it is not consistent with
         it: ``new_candidate``), and that track's position and velocity must
         agree with the target's motion predicted since the loss ("motion").
@@ -390,7 +391,9 @@ class MeasurementJudge:
             # part of the target shrinks the remembered size with it)
             remembered = not math.isfinite(self._extent_m) or (
                 1.0 / lp.recover_size_ratio <= extent / self._extent_m <= lp.recover_size_ratio)
-            if not (remembered and extent >= lp.recover_min_size_fraction * self.target.size_m):
+            floor = max(lp.recover_min_size_fraction * self.target.size_m,  # NaN first fix: the prior's alone
+                        lp.min_extent_of_first * self._first_extent_m if math.isfinite(self._first_extent_m) else 0.0)
+            if not (remembered and extent >= floor):  # what tracking would refuse at once is no recovery
                 cand.reset()
                 return Judgement("size")
         consistent = False

@@ -91,7 +91,7 @@ class Airspace:
         start_xy = np.asarray(start_xy, float)
         end_xy = np.asarray(end_xy, float)
         # only discs whose centre lies within the widest radius (plus the margin) of the segment's box can meet it
-        reach = self._widest + margin_m
+        reach = self._widest + margin_m + 1e-9  # a hair past the exact bound: rounding never drops a disc
         (x0, y0), (x1, y1) = start_xy.tolist(), end_xy.tolist()
         lo = int(np.searchsorted(self._xs, min(x0, x1) - reach, side="left"))
         hi = int(np.searchsorted(self._xs, max(x0, x1) + reach, side="right"))

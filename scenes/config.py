@@ -60,8 +60,9 @@ class CameraConfig:
     width: int = 640  # image width, px; range [160, 4096] (the 160x120 truth render shares the buffer)
     height: int = 480  # image height, px; range [120, 4096]
     hfov_deg: float = 65.0  # horizontal field of view, deg; range [10, 150]
-    # the static town is cut into tiles and the camera draws only those in its view; false: the town as five
-    # merged meshes drawn whole (the drawing before tiles, pixel for pixel)
+    # the static town is cut into tiles, and the camera draws only the tiles and movers in its view (all of them
+    # with environment.shadows = "mapped"); false: the town as one merged mesh per material, everything drawn
+    # (the drawing before tiles, pixel for pixel)
     cull: bool = True
 
 

@@ -53,8 +53,7 @@ def render_frames(cfg: SceneConfig, times) -> Iterator[tuple[float, np.ndarray, 
     world = World(cfg)
     K = intrinsics_of(cfg)
     check_gl(world.model, K.width, K.height)
-    cam = CameraRenderer(world.model, world.camera_id, K.width, K.height, cull_geoms=world.cull_geoms,
-                         cull_moving=world.cull_moving)
+    cam = CameraRenderer.for_world(world, K.width, K.height)
     truth = GroundTruth(world.model, world.target_body, world.target_geoms, world.truth_camera_id, K,
                         visibility=cfg.truth.visibility)
     try:

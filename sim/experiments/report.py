@@ -369,8 +369,11 @@ def _calibration_lines(out: Path) -> list[str]:
     return [f"**Onboard cost** (`onboard.timing = \"compute\"`): each tracker's per-frame cost on this machine, the "
             f"median update time over {data.get('frames')} frames after {data.get('warmup')} warm-up frames of "
             f"`{data.get('scene')}` (seed {data.get('seed')}{', ' + where if where else ''}), calibrated once before "
-            f"its runs: {costs}. Every run of a tracker flies that cost times `onboard.speed_factor` "
-            "(`calibration.json`).", ""]
+            f"its runs: {costs or 'none'}. Every run of a tracker flies that cost times `onboard.speed_factor` "
+            "(`calibration.json`)."
+            + "".join(f" `{t}` failed while calibrated ({reason}); each of its runs calibrates again, and ends "
+                      "`tracker_failed` when it fails the same way." for t, reason in (data.get("failed") or {}).items()),
+            ""]
 
 
 def _verdict_lines(sweep: Sweep, rows: list[stats.PairedRow], significant: list[stats.PairedRow]) -> list[str]:

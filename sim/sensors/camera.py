@@ -123,7 +123,9 @@ class FrustumCull:
 
     Static world-body geoms are tested by their world-frame bounding boxes
     (from MuJoCo's ``geom_aabb`` and their fixed poses, precomputed), moving
-    ones by their bounding spheres (``geom_rbound``) where they are now. Each
+    ones by their bounding spheres where they are now: a mesh geom's from the
+    mesh it shows now (the movers' shadows swap meshes with the heading), any
+    other's ``geom_rbound``. Each
     test is against the frustum's four sides and the plane through the
     camera facing backwards, widened by a small margin, so a geom that could
     show a single pixel is kept. A test costs one (N, 5) product.
@@ -151,8 +153,12 @@ class FrustumCull:
         if np.any(model.geom_bodyid[self.static_ids] != 0):
             raise ValueError("frustum culling by fixed boxes is for static world-body geoms only")
         self.geom_ids = np.concatenate([self.static_ids, self.moving_ids])
-        self.groups = model.geom_group[self.geom_ids].copy()
-        self.radii = model.geom_rbound[self.moving_ids] + self.MARGIN_M
+        self._is_mesh = model.geom_type[self.moving_ids] == mujoco.mjtGeom.mjGEOM_MESH
+        self._rbound = model.geom_rbound[self.moving_ids] + self.MARGIN_M
+        # each mesh's farthest vertex from its frame, m (+ margin): indexed by the mesh a geom shows at the time
+        ends = np.append(model.mesh_vertadr, model.nmeshvert)
+        self._mesh_radius = np.array([np.linalg.norm(model.mesh_vert[a:b], axis=1).max() if b > a else 0.0
+                                      for a, b in zip(ends[:-1], ends[1:])]) + self.MARGIN_M
         corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)  # (8, 3)
         lo, hi = [], []
         for g in self.static_ids:
@@ -176,7 +182,9 @@ class FrustumCull:
         unit = normals / np.linalg.norm(normals, axis=1, keepdims=True)
         cam = data.cam_xpos[self.camera_id]
         boxes = (self.centres - cam) @ normals.T - self.halves @ np.abs(normals).T
-        spheres = (data.geom_xpos[self.moving_ids] - cam) @ unit.T - self.radii[:, None]
+        radii = self._rbound.copy()
+        radii[self._is_mesh] = self._mesh_radius[self.model.geom_dataid[self.moving_ids[self._is_mesh]]]
+        spheres = (data.geom_xpos[self.moving_ids] - cam) @ unit.T - radii[:, None]
         return np.concatenate([np.any(boxes > 0.0, axis=1), np.any(spheres > 0.0, axis=1)])
 
 
@@ -218,18 +226,25 @@ class CameraRenderer:
             if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_NUMERIC, FOG_FLAG) >= 0:
                 self.renderer.scene.flags[mujoco.mjtRndFlag.mjRND_FOG] = True
 
+    @classmethod
+    def for_world(cls, world, width: int, height: int) -> "CameraRenderer":
+        """The gimbal camera of a :class:`sim.world.World` at ``width`` x ``height``, culling as its scene says."""
+        return cls(world.model, world.camera_id, width, height, cull_geoms=world.cull_geoms,
+                   cull_moving=world.cull_moving)
+
     def render(self, data: mujoco.MjData) -> np.ndarray:
         """Render the current state; returns the internal buffer (overwritten by the next call)."""
         cull = self.cull
         if cull is None:
             self.renderer.update_scene(data, camera=self.camera_id, scene_option=self.option)
-        else:  # culled tiles sit in the hidden group only while the scene is built
+        else:  # culled geoms sit in the hidden group only while the scene is built (not thread-safe: the model's)
             groups = cull.model.geom_group
-            groups[cull.geom_ids[cull.outside(data)]] = CULLED_GROUP
+            saved = groups[cull.geom_ids].copy()
             try:
+                groups[cull.geom_ids[cull.outside(data)]] = CULLED_GROUP
                 self.renderer.update_scene(data, camera=self.camera_id, scene_option=self.option)
             finally:
-                groups[cull.geom_ids] = cull.groups
+                groups[cull.geom_ids] = saved
         return self.renderer.render(out=self.buffer)
 
     def close(self) -> None:

@@ -33,8 +33,7 @@ class Capture:
         self.K = K
         self.dist = cfg.disturbances
         self.frame_dt = 1.0 / cfg.rates.camera_hz
-        self.renderer = CameraRenderer(world.model, world.camera_id, K.width, K.height, cull_geoms=world.cull_geoms,
-                                     cull_moving=world.cull_moving)
+        self.renderer = CameraRenderer.for_world(world, K.width, K.height)
         self.bgr = np.empty((K.height, K.width, 3), np.uint8)
         self.degrader = ImageDegrader(self.dist, stream(cfg.seed, "sensor_noise"), self.bgr.shape)
         self._subframes = self.dist.motion_blur == "subframes"

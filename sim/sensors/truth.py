@@ -70,8 +70,8 @@ def points_inside_geom(gtype: int, size: np.ndarray, local: np.ndarray, tol: flo
 
     Meshes (and planes, height fields) report False: a mesh that encloses the
     camera is seen through face by face instead (:meth:`GroundTruth._cast`),
-    since one merged mesh holds all of a town's canopies and hiding it whole
-    would hide every other tree too.
+    since one merged mesh (or one tile of it) holds many of a town's canopies
+    and hiding it whole would hide the other trees too.
     """
     p = np.atleast_2d(local)
     if gtype == mujoco.mjtGeom.mjGEOM_BOX:
@@ -392,7 +392,7 @@ class GroundTruth:
         blocker = (hit >= 0) & ~self._is_target[hit]
         # a camera inside a primitive geom (a canopy it flies through) sees through it: the renderer culls the
         # inner faces, so the truth must ignore that geom too (several canopies can overlap there); meshes are
-        # seen through face by face in _cast, since one merged mesh holds every canopy of the town
+        # seen through face by face in _cast, since one mesh (a tile of the town's) holds many canopies
         hidden: list[int] = []
         groups = self._model.geom_group
         try:

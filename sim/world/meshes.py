@@ -1,8 +1,8 @@
 """Triangle meshes built in code: boxes, cylinders, ellipsoids, quads and polygons with atlas texture coordinates.
 
 A :class:`MeshBuilder` accumulates triangles in one frame; static geometry
-of one material is merged into a single builder, so the renderer draws it
-as one geom. Every face gets its own vertices (flat shading, per-face
+of one material is merged into a single builder (then cut into a few
+spatial tiles, :mod:`sim.world.tiles`). Every face gets its own vertices (flat shading, per-face
 texture coordinates). Texture coordinates address a texture atlas: a
 ``Rect`` is (u0, v0, u1, v1) in [0, 1], with v = 0 at the image's top row.
 """

@@ -234,8 +234,9 @@ class World:
         self.camera_id = name(mujoco.mjtObj.mjOBJ_CAMERA, "gimbal_cam")
         self.truth_camera_id = name(mujoco.mjtObj.mjOBJ_CAMERA, "truth_cam")
         # what the camera leaves out of a frame it is not in (camera.cull): the static town's tiles, and the geoms
-        # of every moving body but the vehicle's own
-        cull = self.cfg.camera.cull
+        # of every moving body but the vehicle's own; none with mapped shadows (what casts a shadow into the view
+        # may stand outside it)
+        cull = self.cfg.camera.cull and self.cfg.environment.shadows != "mapped"
         self.cull_geoms = (np.array([name(mujoco.mjtObj.mjOBJ_GEOM, g) for g in self.composition.static_geoms], int)
                            if cull else np.zeros(0, int))
         moving = (m.geom_bodyid != 0) & (m.geom_group != VEHICLE_GROUP)

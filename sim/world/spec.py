@@ -1,8 +1,8 @@
 """Build the scene's MuJoCo model with ``mujoco.MjSpec``: town, movers, quadrotor with gimbal camera.
 
-Static geometry is merged into one mesh per material and every mesh
-samples one texture atlas, so the renderer draws a handful of geoms for the
-whole town. Movers (target, traffic, pedestrians) are mocap bodies; their
+Static geometry is merged into one mesh per material (cut into spatial
+tiles with ``camera.cull``, so the camera draws only those it sees) and
+every mesh samples one texture atlas. Movers (target, traffic, pedestrians) are mocap bodies; their
 moving parts (limbs, propellers) are geoms of the same body whose local
 poses :mod:`sim.world.model` animates. Each mover drags a soft shadow: a
 mocap body whose mesh is switched per frame among precomputed outlines for
@@ -28,7 +28,7 @@ from .tiles import split_into_tiles
 
 GRAVITY = 9.81
 VEHICLE_GROUP = 3  # the vehicle's own geoms; hidden from the onboard camera
-CULLED_GROUP = 4  # static tiles outside the camera's view, while it builds its scene (never left set)
+CULLED_GROUP = 4  # tiles and movers outside the camera's view, while it builds its scene (never left set)
 ROTOR_ANGLES_DEG = (45.0, 135.0, 225.0, 315.0)  # X configuration, from +x (forward)
 ROTOR_YAW_SIGN = (-1.0, 1.0, -1.0, 1.0)  # reaction torque sign per unit thrust (CCW rotors push -z)
 # The airframe's shapes in the body frame (x forward, z up), m; sim.world.strike samples the same ones.

@@ -15,6 +15,7 @@ import numpy as np
 
 TILE_MAX_VERTICES = 1500  # a tile with more vertices than this is split again
 TILE_MIN_SIDE_M = 12.0  # ... unless its triangles' centroids span less than this, m
+MIN_VERTICES = 4  # MuJoCo compiles no mesh with fewer: a split that would leave one is not made
 
 
 def split_into_tiles(verts: np.ndarray, uvs: np.ndarray, faces: np.ndarray,
@@ -49,7 +50,8 @@ def split_into_tiles(verts: np.ndarray, uvs: np.ndarray, faces: np.ndarray,
         axis = int(np.argmax(span))
         cut = float(np.median(centroid_xy[idx, axis]))
         below = centroid_xy[idx, axis] <= cut
-        if below.all() or not below.any():  # every centroid on the cut: no split possible
+        if (below.all() or not below.any()  # every centroid on the cut: no split possible
+                or min(len(np.unique(faces[idx[below]])), len(np.unique(faces[idx[~below]]))) < MIN_VERTICES):
             leaves.append(idx)
             continue
         pending += [idx[~below], idx[below]]  # stable: each side keeps the triangles' order

@@ -38,3 +38,12 @@ def test_an_attribute_whose_scenes_reverse_the_real_order_has_tau_minus_one_and_
     assert by["low resolution"]["tau"] == pytest.approx(-1.0) and by["camera motion"]["tau"] == pytest.approx(1.0)
     assert by["low resolution"]["flips"] == [("t1", 1, 4), ("t4", 4, 1)] and by["camera motion"]["flips"] == []
     assert by["low resolution"]["sequences"] == ["s_lr"]
+
+
+def test_a_tie_gives_no_tau_and_a_sequence_some_tracker_lacks_is_left_out(leaderboard):
+    trackers = ["t1", "t2"]
+    real = _scores({"t1": [0.8], "t2": [0.6]}, ["r1"])
+    sim = _scores({"t1": [0.0, 0.5], "t2": [0.0, 0.4]}, ["s_tie", "s_half"])
+    del sim["t2"]["s_half"]  # t2 was not scored there
+    rows = leaderboard.attribute_rows(real, sim, trackers, {"s_tie": ("low resolution",), "s_half": ("camera motion",)})
+    assert [(r["attribute"], r["tau"]) for r in rows] == [("low resolution", None)]

@@ -89,6 +89,20 @@ def test_a_box_much_smaller_than_the_car_does_not_recover_even_if_it_was_tracked
     assert not events and set(verdicts) == {"size"}
 
 
+def test_no_recovery_onto_a_box_that_tracking_would_refuse_at_once():
+    # first fix 6 m (a car seen from its side, truth boxes up to 5.3 m on orbit_viewpoint): a 2.5 m candidate passes
+    # the prior's floor (2.2 m) but not half the first fix (3 m): recovering onto it would be lost again 0.5 s later
+    stack, plant = _stack()
+    events, _ = _feed(stack, plant, 0.0, 3.0, car, size_m=6.0)
+    assert not events
+    _feed(stack, plant, 3.0, 1.0, lambda t: np.array([9.0, 25.0, CAR]), size_m=6.0)
+    assert stack.policy.lost
+    events, verdicts = _feed(stack, plant, 4.0, 2.0, car, size_m=2.5)
+    assert not events and set(verdicts) == {"size"}
+    events, _ = _feed(stack, plant, 6.0, 2.0, car, size_m=5.0)  # the car's own size recovers
+    assert [e.kind for e in events] == ["recovered"]
+
+
 def test_a_confident_box_moving_against_the_predicted_motion_is_no_recovery():
     stack, plant = _stack()
     _lose(stack, plant)

@@ -42,6 +42,22 @@ def test_tiles_hold_every_triangle_once_in_order_with_its_own_vertices_and_textu
         assert ranks == sorted(ranks)
 
 
+def test_no_tile_is_too_small_for_mujoco():
+    # 700 triangles of a wall on x = 0 and one off it: a median cut would leave that one as a 3-vertex tile
+    rng = np.random.default_rng(3)
+    wall = np.column_stack([np.zeros(2100), rng.uniform(-50, 50, 2100), rng.uniform(0, 10, 2100)])
+    verts = np.vstack([wall, [[20.0, 0.0, 0.0], [21.0, 0.0, 0.0], [20.0, 1.0, 0.0]]])
+    faces = np.arange(len(verts)).reshape(-1, 3)
+    tiles = split_into_tiles(verts, np.zeros((len(verts), 2)), faces, max_vertices=1500, min_side_m=1.0)
+    assert sum(len(f) for _, _, f in tiles) == len(faces) and min(len(v) for v, _, _ in tiles) >= 4
+    spec = mujoco.MjSpec()
+    for i, (v, uv, f) in enumerate(tiles):
+        spec.add_mesh(name=f"t{i}", uservert=v.ravel().tolist(), userface=f.ravel().tolist(),
+                      inertia=mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL)
+        spec.worldbody.add_geom(type=mujoco.mjtGeom.mjGEOM_MESH, meshname=f"t{i}", contype=0, conaffinity=0)
+    spec.compile()
+
+
 def test_a_small_mesh_stays_one_tile():
     verts, uvs, faces = _grid_mesh(n=4)
     (v, uv, f), = split_into_tiles(verts, uvs, faces)
@@ -121,23 +137,44 @@ _SMALL = {"camera.width": 160, "camera.height": 120, "environment.texture_px": 2
 def test_the_tiled_town_renders_as_the_merged_one():
     tiled = World(load_scene("chase_car", _SMALL))
     merged = World(load_scene("chase_car", {**_SMALL, "camera.cull": False}))
-    assert len(tiled.cull_geoms) > 20 and len(merged.cull_geoms) == 0
+    assert len(tiled.cull_geoms) > 20 and len(merged.cull_geoms) == len(merged.cull_moving) == 0
     faces = lambda w, names: sum(w.model.mesh_facenum[w.model.geom(n).dataid[0]] for n in names)  # noqa: E731
     assert faces(tiled, tiled.composition.static_geoms) == faces(merged, merged.composition.static_geoms)
-    cams = [CameraRenderer(w.model, w.camera_id, 160, 120, cull_geoms=w.cull_geoms) for w in (tiled, merged)]
+    cams = [CameraRenderer.for_world(w, 160, 120) for w in (tiled, merged)]
     scores, drawn = [], []
     for t in (2.0, 9.0, 16.0, 23.0):
         pictures = []
         for w, cam in zip((tiled, merged), cams):
             place_behind_target(w, t)
             pictures.append(cam.render(w.data).astype(float))
-            drawn.append(cam.renderer.scene.ngeom)
+            scene = cam.renderer.scene
+            ids = [scene.geoms[i].objid for i in range(scene.ngeom) if scene.geoms[i].objtype == mujoco.mjtObj.mjOBJ_GEOM]
+            drawn.append({"tiles": sum(i in set(tiled.cull_geoms.tolist()) for i in ids) if w is tiled else 0,
+                          "movers": sum(w.model.geom_bodyid[i] != 0 for i in ids)})
         mse = np.mean((pictures[0] - pictures[1]) ** 2)
         scores.append(np.inf if mse == 0 else 10 * np.log10(255**2 / mse))
     for cam in cams:
         cam.close()
     assert np.median(scores) >= 45.0, scores
-    # the same movers and sky both ways: what the tiled scene draws beyond them are the tiles in view
-    others = [d - len(merged.composition.static_geoms) for d in drawn[1::2]]
-    tiles_drawn = [d - o for d, o in zip(drawn[0::2], others)]
-    assert max(tiles_drawn) < 0.7 * len(tiled.cull_geoms), (tiles_drawn, len(tiled.cull_geoms))
+    # most tiles and movers are out of view: the tiled scene draws at most 70 % of its tiles, and fewer movers
+    assert max(d["tiles"] for d in drawn[0::2]) < 0.7 * len(tiled.cull_geoms), drawn
+    assert all(a["movers"] < b["movers"] for a, b in zip(drawn[0::2], drawn[1::2])), drawn
+
+
+_SHADOW_XML = """<mujoco><visual><global offwidth="160" offheight="120"/></visual>
+<asset><mesh name="small" vertex="-0.5 -0.5 0  0.5 -0.5 0  0 0.5 0  0 0 0.1"/>
+  <mesh name="long" vertex="-6 -0.5 0  0.5 -0.5 0  0 0.5 0  0 0 0.1"/></asset>
+<worldbody><camera name="cam" pos="0 0 10" xyaxes="1 0 0 0 0 1" fovy="45"/>
+  <body name="shadow" mocap="true" pos="19 30 10"><geom name="shadow" type="mesh" mesh="small"/></body>
+</worldbody></mujoco>"""
+
+
+def test_a_mover_that_swaps_its_mesh_is_tested_with_the_mesh_it_shows():
+    # the movers' shadows switch among outlines with the heading: a longer one reaches into the view
+    model = mujoco.MjModel.from_xml_string(_SHADOW_XML)
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    cull = FrustumCull(model, 0, 160, 120, [], [0])
+    assert cull.outside(data).tolist() == [True]  # 19 m out at 30 m: past the 16.6 m half width by more than 0.5 m
+    model.geom_dataid[0] = 1  # the long outline: it reaches 6 m back towards the view
+    assert cull.outside(data).tolist() == [False]

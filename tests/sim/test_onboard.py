@@ -399,3 +399,5 @@ def test_a_tracker_that_fails_while_its_cost_is_calibrated_ends_the_run_tracker_
                  '"camera.width" = [160]\n"camera.height" = [120]\n')
     data = sweep_costs(load_sweep(p), tmp_path)
     assert set(data["cost_ms"]) == {"oracle"} and "lost it, giving up" in data["failed"][quits]
+    from sim.experiments.report import _calibration_lines
+    assert f"`{quits}` failed while calibrated" in _calibration_lines(tmp_path)[0]

@@ -18,6 +18,7 @@ import pytest
 
 from sim.loop.tracker_process import (SINGLE_THREAD_ENV, InlineTracker, TrackerProcess, TrackerProcessConfig,
                                       pipeline_depth, warm_up_frames)
+from tests.conftest import shared_path
 from tests.tracker.synthetic import moving_target_sequence
 from tracker.errors import TrackerInputError, TrackerUnavailableError
 from tracker.registry import create_tracker
@@ -380,6 +381,8 @@ def test_an_in_process_tracker_gets_a_read_only_frame_and_the_buffer_is_kept():
 
 @pytest.mark.parametrize("name", ["cpcf", "srdcf", "kcf", "fdsst", "staple", "bacf", "strcf", "nanotrack", "mil"])
 def test_built_in_trackers_track_from_read_only_frames(name):
+    if name == "nanotrack":
+        shared_path("UAVTRACK_NANOTRACK")  # its weights: skip without them, fail under CI
     frames, boxes = moving_target_sequence(n_frames=6)
     seam = InlineTracker(create_tracker(name, cn_table=None), spec=name)
     for k, frame in enumerate(frames):

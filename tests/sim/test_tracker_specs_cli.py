@@ -120,8 +120,12 @@ def test_trackers_lists_builtins_the_oracle_and_entry_points_with_buildability(t
     rows = {line.split()[0]: line for line in lines}
     builtin = {line.split()[0]: line.split()[1:3] for line in lines if line.split()[1] in ("built-in", "optional")}
     assert rows["cpcf"].split()[1:3] == ["built-in", "yes"]
-    # every built-in builds here; the adapters for OpenCV's contrib build (which replaces cv2) are optional
+    # every built-in builds here (NanoTrack with the shared weights); the adapters for OpenCV's contrib build
+    # (which replaces cv2) are optional
+    from tests.conftest import shared_path
     from tracker import registry
+
+    shared_path("UAVTRACK_NANOTRACK")
     assert {n: builtin[n] for n in registry.TRACKER_NAMES if n not in registry.OPTIONAL} == {
         n: ["built-in", "yes"] for n in registry.TRACKER_NAMES if n not in registry.OPTIONAL}
     assert set(registry.OPTIONAL) == {"csrt_opencv", "kcf_opencv"} and builtin["kcf_opencv"][0] == "optional"

@@ -279,15 +279,12 @@ def build(cfg: SceneConfig, town: Town, rng: np.random.Generator, tex_rng: np.ra
     for material, mb in static.by_material.items():
         if len(mb) == 0:
             continue
-        if not cfg.camera.cull:
-            _add_mesh(spec, f"static_{material}", mb)
-            _visual_geom(spec.worldbody, f"static_{material}", f"static_{material}", material, 0)
-            comp.static_geoms.append(f"static_{material}")
-            continue
-        for i, tile in enumerate(split_into_tiles(*mb.arrays())):
-            _add_mesh(spec, f"static_{material}_{i}", tile)
-            _visual_geom(spec.worldbody, f"static_{material}_{i}", f"static_{material}_{i}", material, 0)
-            comp.static_geoms.append(f"static_{material}_{i}")
+        pieces = split_into_tiles(*mb.arrays()) if cfg.camera.cull else [mb]
+        for i, piece in enumerate(pieces):
+            name = f"static_{material}_{i}" if cfg.camera.cull else f"static_{material}"
+            _add_mesh(spec, name, piece)
+            _visual_geom(spec.worldbody, name, name, material, 0)
+            comp.static_geoms.append(name)
 
     dome = sky_dome(SKY_RADIUS_M, SKY_BELOW_DEG, (0.0, 0.0, 1.0, 1.0))
     _add_mesh(spec, "sky_dome", dome, normals=np.tile([0.0, 0.0, -1.0], (len(dome[0]), 1)))

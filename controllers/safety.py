@@ -56,13 +56,33 @@ class Airspace:
     roofs: np.ndarray
     discs: np.ndarray = field(default_factory=lambda: np.zeros((0, 4)))
 
+    GRID_M = 8.0  # side of the cells disc_top looks discs up in, m
+
     def __post_init__(self) -> None:
-        # the discs in order of x, for the window a segment can reach (disc_top's prefilter)
-        d = np.asarray(self.discs, float).reshape(-1, 4)
-        order = np.argsort(d[:, 0], kind="stable")
-        object.__setattr__(self, "_by_x", d[order])
-        object.__setattr__(self, "_xs", d[order, 0].copy())
-        object.__setattr__(self, "_widest", float(d[:, 2].max()) if len(d) else 0.0)
+        object.__setattr__(self, "_grids", {})  # margin -> disc_top's lookup grid for it
+
+    def _grid(self, margin_m: float) -> dict[tuple[int, int], list[tuple[float, float, float, float]]]:
+        """Per grid cell, the discs whose square of half side radius + ``margin_m`` (a hair more) meets it.
+
+        Each disc is (x, y, (radius + margin) ** 2, top), Python floats of the
+        values the array formula uses, highest top first in every cell.
+        """
+        grid = self._grids.get(margin_m)
+        if grid is None:
+            grid = {}
+            d = np.asarray(self.discs, float).reshape(-1, 4)
+            reach = d[:, 2] + margin_m
+            entries = zip(d[:, 0].tolist(), d[:, 1].tolist(), (reach * reach).tolist(), d[:, 3].tolist(),
+                          (reach + 1e-6).tolist())  # a hair past the exact bound: rounding never drops a disc
+            g = self.GRID_M
+            for x, y, r2, top, r in entries:
+                for ix in range(math.floor((x - r) / g), math.floor((x + r) / g) + 1):
+                    for iy in range(math.floor((y - r) / g), math.floor((y + r) / g) + 1):
+                        grid.setdefault((ix, iy), []).append((x, y, r2, top))
+            for cell in grid.values():
+                cell.sort(key=lambda e: -e[3])
+            self._grids[margin_m] = grid
+        return grid
 
     @classmethod
     def open_field(cls, half_extent_m: float) -> "Airspace":
@@ -86,26 +106,34 @@ class Airspace:
         -inf when it meets none. The distance is exact along the segment,
         so a trunk between two samples of a long path is not missed.
         """
-        if not len(self._xs):
+        if not len(self.discs):
             return -math.inf
-        start_xy = np.asarray(start_xy, float)
-        end_xy = np.asarray(end_xy, float)
-        # only discs whose centre lies within the widest radius (plus the margin) of the segment's box can meet it
-        reach = self._widest + margin_m + 1e-9  # a hair past the exact bound: rounding never drops a disc
-        (x0, y0), (x1, y1) = start_xy.tolist(), end_xy.tolist()
-        lo = int(np.searchsorted(self._xs, min(x0, x1) - reach, side="left"))
-        hi = int(np.searchsorted(self._xs, max(x0, x1) + reach, side="right"))
-        d = self._by_x[lo:hi]
-        d = d[(d[:, 1] >= min(y0, y1) - reach) & (d[:, 1] <= max(y0, y1) + reach)]
-        if not len(d):
-            return -math.inf
-        seg = end_xy - start_xy
-        rel = d[:, :2] - start_xy[None, :]
-        n2 = float(seg @ seg)
-        u = np.clip(rel @ seg / n2, 0.0, 1.0) if n2 > 0 else np.zeros(len(d))
-        gap = rel - u[:, None] * seg[None, :]
-        hit = np.einsum("ij,ij->i", gap, gap) < (d[:, 2] + margin_m) ** 2
-        return float(d[hit, 3].max()) if hit.any() else -math.inf
+        grid = self._grid(float(margin_m))
+        # on Python floats: the array formula's operations on each disc near the segment (its grid cells)
+        x0, y0 = float(start_xy[0]), float(start_xy[1])
+        x1, y1 = float(end_xy[0]), float(end_xy[1])
+        sx, sy = x1 - x0, y1 - y0
+        n2 = sx * sx + sy * sy
+        g, eps = self.GRID_M, 1e-6  # eps: slack on every cell bound, far above their rounding
+        best = -math.inf
+        # the cells the segment passes through: a disc it meets holds the segment's nearest point in its square
+        for ix in range(math.floor((min(x0, x1) - eps) / g), math.floor((max(x0, x1) + eps) / g) + 1):
+            if sx != 0.0:  # the part of the segment over this column of cells
+                ta = min(max((ix * g - eps - x0) / sx, 0.0), 1.0)
+                tb = min(max(((ix + 1) * g + eps - x0) / sx, 0.0), 1.0)
+                ya, yb = y0 + ta * sy, y0 + tb * sy
+            else:
+                ya, yb = y0, y1
+            for iy in range(math.floor((min(ya, yb) - eps) / g), math.floor((max(ya, yb) + eps) / g) + 1):
+                for cx, cy, r2, top in grid.get((ix, iy), ()):
+                    if top <= best:
+                        break  # highest first: nothing further in this cell can raise the answer
+                    rx, ry = cx - x0, cy - y0
+                    u = min(max((rx * sx + ry * sy) / n2, 0.0), 1.0) if n2 > 0 else 0.0
+                    gx, gy = rx - u * sx, ry - u * sy
+                    if gx * gx + gy * gy < r2:
+                        best = top
+        return best
 
 
 class SafetyEnvelope:

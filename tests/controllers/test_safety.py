@@ -79,11 +79,14 @@ def test_avoid_selects_which_solids_the_floor_rule_knows():
             assert all(np.array_equal(x, y) for x, y in zip(ra, rb))
 
 
-def test_disc_top_with_its_window_gives_the_exhaustive_answer():
-    # the prefilter (discs within the widest radius of the segment's box) must not change a single answer
+def test_disc_top_with_its_grid_gives_the_exhaustive_answer():
+    # the lookup (discs in the grid cells the segment crosses) must not change a single answer
     rng = np.random.default_rng(7)
     discs = np.column_stack([rng.uniform(-200, 200, 400), rng.uniform(-200, 200, 400), rng.uniform(0.2, 4.0, 400),
                              rng.uniform(1.0, 12.0, 400)])
+    # discs centred on grid lines and corners, met by segments along those lines
+    g = Airspace.GRID_M
+    discs[:40, :2] = rng.integers(-20, 20, (40, 2)) * g
     airspace = Airspace(np.array([-250.0, 250.0, -250.0, 250.0]), np.zeros((0, 4)), np.zeros(0), discs)
 
     def exhaustive(start, end, margin):
@@ -94,10 +97,13 @@ def test_disc_top_with_its_window_gives_the_exhaustive_answer():
         return float(discs[hit, 3].max()) if hit.any() else -math.inf
 
     answers = []
-    for _ in range(3000):
+    for i in range(4000):
         start = rng.uniform(-210, 210, 2)
-        end = start + rng.normal(0.0, 10.0, 2) * (rng.random() < 0.95)  # some zero-length segments
+        length = 10.0 if i % 4 else 80.0  # long segments cross many cells
+        end = start + rng.normal(0.0, length, 2) * (rng.random() < 0.95)  # some zero-length segments
+        if i % 10 == 0:  # along a grid line, or axis-aligned
+            start[0] = end[0] = float(rng.integers(-20, 20)) * g if i % 20 == 0 else start[0]
         margin = float(rng.choice([0.0, 1.5, 3.0]))
         answers.append(airspace.disc_top(start, end, margin))
-        assert answers[-1] == exhaustive(start, end, margin)
+        assert answers[-1] == exhaustive(start, end, margin), (start, end, margin)
     assert sum(np.isfinite(answers)) > 300  # the case is exercised: many segments meet a disc

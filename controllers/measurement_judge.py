@@ -206,7 +206,7 @@ class MeasurementJudge:
         if position is not None and conf >= lp.min_confidence:
             self.kf.update(position, std)
             self._kf_time = m.frame_time
-            self._remember_extent(m, position)
+            self._remember_extent(self._extent_of(m, position))
             self._first_extent_m = self._extent_m
         return Judgement(reason if position is None else ("ok" if conf >= lp.min_confidence else "weak"))
 
@@ -224,18 +224,21 @@ class MeasurementJudge:
         self.kf.predict(m.frame_time - self._kf_time)
         self._kf_time = m.frame_time
         self.nis = self.kf.mahalanobis2(position, std) if position is not None else math.nan
+        extent = math.nan
         if position is not None and self.nis > lp.gate_chi2:
             reason = "gate"
         elif position is not None and conf < lp.min_confidence:
             reason = "weak"
-        elif position is not None and self._extent_of(m, position) < lp.min_extent_of_first * self._first_extent_m:
-            reason = "size"  # NaN extents (airborne targets, no first fix size) compare False
+        elif position is not None:
+            extent = self._extent_of(m, position)
+            if extent < lp.min_extent_of_first * self._first_extent_m:
+                reason = "size"  # NaN extents (airborne targets, no first fix size) compare False
         if reason == "ok":
             reason = self._fuse_if_physical(position, std, m.frame_time)
         if reason == "ok" and not self.confidence_is_evidence:
             reason = self._stopped_check()
         if reason == "ok":
-            self._remember_extent(m, position)
+            self._remember_extent(extent)
         return Judgement(reason)
 
     def _extent_of(self, m: Measurement, position: np.ndarray) -> float:
@@ -244,8 +247,8 @@ class MeasurementJudge:
             return math.nan
         return float(max(m.box[2], m.box[3]) * norm(position - m.cam_pos) / self.platform.fx)
 
-    def _remember_extent(self, m: Measurement, position: np.ndarray) -> None:
-        extent = self._extent_of(m, position)
+    def _remember_extent(self, extent: float) -> None:
+        """Blend an accepted measurement's extent (m, :meth:`_extent_of`; NaN is ignored) into the remembered one."""
         if math.isfinite(extent):
             old = self._extent_m
             self._extent_m = extent if not math.isfinite(old) else old + _EXTENT_BLEND * (extent - old)

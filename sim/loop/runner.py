@@ -205,33 +205,26 @@ class ClosedLoop:
         duration = opt.duration_s if opt.duration_s is not None else cfg.duration_s
         n_frames = int(round(duration * r.camera_hz))
         self._unfinished: list[_Exposure] = []  # frames captured whose rows are not recorded yet, oldest first
-        calibration_failure = None
+        tracker_deterministic = getattr(self.tracker, "deterministic", True)
+        self._wall0 = time.perf_counter()  # for a run that fails calibrating; restarted after it
         try:
             self._onboard = self._onboard_timeline()
-        except TrackerFailed as exc:  # while its cost was calibrated: the run ends before its first frame
-            calibration_failure, self._onboard = exc, OnboardTimeline(cfg, cost_ms=math.nan)
+        except TrackerFailed as exc:  # while its cost was calibrated (a "compute" timeline): ends before frame 0
+            rec = self._open_record(n_frames, tracker_deterministic)
+            rec.error = f"TrackerFailed: {exc} (calibrating its onboard cost)"
+            self._close()
+            return rec
         except BaseException:
             self._close()
             raise
         # with at least a frame of latency, frame k's result is collected only once frame k+1 is captured;
         # with onboard timing, each frame is tracked at once (the model says when its result lands)
         deferred = not self._onboard.active and cfg.latency_control_steps >= self._cpf
-        deterministic = getattr(self.tracker, "deterministic", True) and self._onboard.reproducible
         self._queue, self._progress = LatencyQueue(), progress
         self._shown = np.empty_like(self.capture.bgr) if deferred and self.observer is not None else None
         self._wall0 = time.perf_counter()
-        try:
-            # raises RecordWriteError (after _close) when even frames.csv's header cannot be written
-            rec = self.record = RunRecord(cfg, opt.tracker, deterministic, n_frames, self.K, self.frames_csv)
-        except BaseException:
-            self._close()
-            raise
-        rec.tracker_features = list(self.tracking.features)
-        rec.onboard = self._onboard.describe() if self._onboard.active and calibration_failure is None else None
-        if calibration_failure is not None:
-            rec.error = f"TrackerFailed: {calibration_failure} (calibrating its onboard cost)"
-            self._close()
-            return rec
+        rec = self._open_record(n_frames, tracker_deterministic and self._onboard.reproducible)
+        rec.onboard = self._onboard.describe() if self._onboard.active else None
         try:
             for k in range(n_frames):
                 if self.stop_requested:
@@ -264,6 +257,17 @@ class ClosedLoop:
             rec.error = "interrupted"
         finally:
             self._close()
+        return rec
+
+    def _open_record(self, n_frames: int, deterministic: bool) -> RunRecord:
+        """The run's record, its frames.csv header written; raises RecordWriteError (after closing) when it cannot be."""
+        try:
+            rec = self.record = RunRecord(self.cfg, self.options.tracker, deterministic, n_frames, self.K,
+                                          self.frames_csv)
+        except BaseException:
+            self._close()
+            raise
+        rec.tracker_features = list(self.tracking.features)
         return rec
 
     def _onboard_timeline(self) -> OnboardTimeline:

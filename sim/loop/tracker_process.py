@@ -505,6 +505,8 @@ def _child_main(conn, spec: _ChildSpec) -> None:
         with warnings.catch_warnings(record=True) as records:
             segments += [_attach_untracked(n) for n in spec.shm_names]
             views = [np.ndarray(spec.frame_shape, np.uint8, buffer=s.buf) for s in segments]
+            for view in views:  # the parent's ring, refilled with later frames: a tracker only reads it
+                view.flags.writeable = False
             t_imported = time.monotonic()
             tracker = build_tracker(spec.name, **spec.tracker_kwargs)
             t_built = time.monotonic()

@@ -68,6 +68,14 @@ class Cheat(Frozen):
         return TrackResult(box=self.box, score=1.0)
 
 
+class WritesIntoItsFrame(Frozen):
+    """Blanks the frame it is handed, as a tracker that draws on it would."""
+
+    def update(self, frame):
+        frame[:] = 0
+        return super().update(frame)
+
+
 class QuitWhenLost(Frozen):
     """A frozen box that raises once it is failing (here: on update :data:`FAIL_AT`), to drop its bad runs."""
 

@@ -379,6 +379,17 @@ def test_an_in_process_tracker_gets_a_read_only_frame_and_the_buffer_is_kept():
     assert frame.flags.writeable and np.all(frame == 77)  # the buffer the log and the next frame share
 
 
+def test_a_child_process_tracker_gets_a_read_only_frame():
+    frame = np.full((24, 32, 3), 77, np.uint8)
+    with TrackerProcess("tests.sim.hostile_trackers:WritesIntoItsFrame", frame.shape, COLD) as proc:
+        proc.submit(0, frame, (2, 2, 8, 8))
+        proc.collect(timeout_s=30)  # initialize only reads
+        proc.submit(1, frame)
+        with pytest.raises(ValueError, match="read-only"):
+            proc.collect(timeout_s=30)  # its own error, raised here as in-process
+    assert np.all(frame == 77)
+
+
 @pytest.mark.parametrize("name", ["cpcf", "srdcf", "kcf", "fdsst", "staple", "bacf", "strcf", "nanotrack", "mil"])
 def test_built_in_trackers_track_from_read_only_frames(name):
     if name == "nanotrack":

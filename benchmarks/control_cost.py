@@ -106,6 +106,9 @@ def main() -> int:
     if args.repeats < 1 or args.seconds <= 0:
         print("control_cost: --repeats must be >= 1 and --seconds > 0", file=sys.stderr)
         return 2
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's machine reference only
+    from sim.experiments.machine import speed_context
+    print(speed_context(), flush=True)  # before the work: the idle load and the FFT reference
     checkouts = checkouts_of(args.ref, "sim/loop/frame_interval.py", "control_cost")
     if checkouts is None:
         return 2

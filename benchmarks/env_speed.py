@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from sim.experiments.machine import speed_context  # noqa: E402
 import sim  # noqa: E402,F401
 from sim.envs import ENV_ID, ActiveTrackingEnv  # noqa: E402
 
@@ -94,6 +95,7 @@ def main() -> int:
     parser.add_argument("--rounds", type=int, default=2)
     parser.add_argument("--no-vector", action="store_true", help="leave out the 2-env vector")
     args = parser.parse_args()
+    print(speed_context(), flush=True)  # before the work: the idle load and the FFT reference
     rates: dict[str, list[float]] = {}
     cpu_rates: dict[str, list[float]] = {}
     parts: dict[str, list[dict]] = {}

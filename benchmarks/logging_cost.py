@@ -39,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from sim.experiments.machine import speed_context  # noqa: E402
 import sim  # noqa: E402,F401
 from scenes.loader import load_scene  # noqa: E402
 from sim.loop.runner import ClosedLoop, RunOptions  # noqa: E402
@@ -122,6 +123,7 @@ def main() -> int:
     parser.add_argument("--psnr-every", type=int, default=30, help="frames between PSNR samples")
     parser.add_argument("--video", default="", help="VideoOptions fields, e.g. av1_crf=47,encoder_nice=0")
     args = parser.parse_args()
+    print(speed_context(), flush=True)  # before the work: the idle load and the FFT reference
     video = {}
     for item in filter(None, args.video.split(",")):
         key, value = item.split("=", 1)

@@ -20,7 +20,6 @@ median >= 45 dB). The load average is printed first.
 from __future__ import annotations
 
 import argparse
-import os
 import statistics
 import sys
 import time
@@ -32,6 +31,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import sim  # noqa: E402,F401
 import mujoco  # noqa: E402
 from scenes.loader import load_scene  # noqa: E402
+from sim.experiments.machine import speed_context  # noqa: E402
 from sim.loop.runner import ClosedLoop, RunOptions  # noqa: E402
 from sim.sensors.camera import CameraRenderer  # noqa: E402
 from sim.world import World  # noqa: E402
@@ -120,7 +120,7 @@ def main() -> int:
     ap.add_argument("--frames", type=int, default=60)
     ap.add_argument("--repeats", type=int, default=3)
     args = ap.parse_args()
-    print(f"load average {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
+    print(speed_context(), flush=True)  # before the work: the idle load and the FFT reference
     print("| scene | culled ms | whole ms | culled / whole | CPU culled ms | CPU whole ms | CPU culled / whole | "
           "geoms drawn (culled, whole) | PSNR median dB | PSNR lowest dB | identical frames |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")

@@ -44,6 +44,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
+from sim.experiments.machine import speed_context  # noqa: E402
 from sim.experiments.pool import usable_cores  # noqa: E402
 from sim.experiments.sweep import SPLIT_KEYS, check_trackers, load_sweep  # noqa: E402
 
@@ -103,6 +104,7 @@ def main() -> int:
                         help="compare each built-in in-process with the same tracker as an isolated plugin")
     parser.add_argument("--workers-isolated", type=int, default=2, help="workers of --isolation-cost (default 2)")
     args = parser.parse_args()
+    print(speed_context(), flush=True)  # before the work: the idle load and the FFT reference
     trackers = [t.strip() for t in args.trackers.split(",") if t.strip()]
     load0 = os.getloadavg()
     print(f"{usable_cores()} usable cores; load average {load0[0]:.2f} {load0[1]:.2f} {load0[2]:.2f}; "

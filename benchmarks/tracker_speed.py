@@ -45,6 +45,7 @@ import numpy as np  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+from sim.experiments.machine import speed_context  # noqa: E402
 from tracker.benchmark import load_dataset  # noqa: E402
 from tracker.errors import TrackerError  # noqa: E402
 from tracker.nanotrack import find_weights  # noqa: E402
@@ -133,6 +134,7 @@ def main() -> int:
     parser.add_argument("--peer", default="mil", help="tracker the ratios are taken against (default mil)")
     parser.add_argument("--startup", action="store_true", help="also time a fresh process to its first CPCF update")
     args = parser.parse_args()
+    print(speed_context(), flush=True)  # before the work: the idle load and the FFT reference
     if not args.data:
         print("tracker_speed: pass --data or set UAVTRACK_UAV123", file=sys.stderr)
         return 2

@@ -103,6 +103,38 @@ def _measure() -> dict:
                         "mujoco": mujoco_version}}
 
 
+FFT_SHAPE = (42, 50, 50)  # CPCF's sample on a 200 px search region: 42 feature channels of 50 x 50 cells
+
+
+def fft_reference_ms(repeats: int = 300) -> float:
+    """This machine's FFT time: the median wall time of one single-threaded ``scipy.fft.rfft2`` of a
+    :data:`FFT_SHAPE` float32 array (the transform CPCF runs three times a frame), ms.
+
+    Speed figures quote it so that a reader can scale them to another machine.
+    """
+    import time
+
+    from scipy import fft as sfft
+
+    x = np.random.default_rng(0).standard_normal(FFT_SHAPE).astype(np.float32)
+    sfft.rfft2(x, workers=1)
+    times = np.empty(repeats)
+    for i in range(repeats):
+        t0 = time.perf_counter()
+        sfft.rfft2(x, workers=1)
+        times[i] = time.perf_counter() - t0
+    return float(1e3 * np.median(times))
+
+
+def speed_context() -> str:
+    """One line for a speed benchmark's output: the load average and the machine's FFT time."""
+    import os
+
+    load = " ".join(f"{v:.2f}" for v in os.getloadavg())
+    return (f"load average {load}; FFT reference (rfft2 {'x'.join(map(str, FFT_SHAPE))} float32, one thread) "
+            f"{fft_reference_ms():.3f} ms; {_cpu_model() or _platform.machine()}")
+
+
 def _cpu_model() -> str | None:
     try:
         for line in Path("/proc/cpuinfo").read_text().splitlines():

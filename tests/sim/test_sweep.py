@@ -865,3 +865,14 @@ def test_a_second_sweep_into_a_busy_folder_is_refused_in_one_line(tmp_path, capf
     # the folder is free again: a later sweep goes on where the first ended (nothing left to run)
     assert len(run_sweep(load_sweep(sweep_file), out, check=False)) == 2 and fake_runs == []
     assert len(json.loads((out / "summary.json").read_text())["sessions"]) == 1  # one that ran nothing adds none
+
+
+def test_the_fft_reference_times_cpcfs_transform_and_scales_with_its_size(monkeypatch):
+    import sim.experiments.machine as machine
+
+    ms = machine.fft_reference_ms(repeats=20)
+    assert 0.0 < ms < 1e3
+    monkeypatch.setattr(machine, "FFT_SHAPE", (42 * 8, 50, 50))  # eight times the transforms: clearly slower
+    assert machine.fft_reference_ms(repeats=20) > 2 * ms
+    line = machine.speed_context()
+    assert line.startswith("load average ") and "FFT reference (rfft2 336x50x50 float32, one thread)" in line

@@ -116,6 +116,14 @@ class Airspace:
         n2 = sx * sx + sy * sy
         g, eps = self.GRID_M, 1e-6  # eps: slack on every cell bound, far above their rounding
         best = -math.inf
+        if not math.isfinite(x0 + y0 + x1 + y1):  # no cells to look in: every disc, as the array formula would
+            for cx, cy, r2, top in {e for cell in grid.values() for e in cell}:
+                rx, ry = cx - x0, cy - y0
+                u = min(max((rx * sx + ry * sy) / n2, 0.0), 1.0) if n2 > 0 else 0.0
+                gx, gy = rx - u * sx, ry - u * sy
+                if gx * gx + gy * gy < r2 and top > best:
+                    best = top
+            return best
         # the cells the segment passes through: a disc it meets holds the segment's nearest point in its square
         for ix in range(math.floor((min(x0, x1) - eps) / g), math.floor((max(x0, x1) + eps) / g) + 1):
             if sx != 0.0:  # the part of the segment over this column of cells

@@ -107,3 +107,11 @@ def test_disc_top_with_its_grid_gives_the_exhaustive_answer():
         answers.append(airspace.disc_top(start, end, margin))
         assert answers[-1] == exhaustive(start, end, margin), (start, end, margin)
     assert sum(np.isfinite(answers)) > 300  # the case is exercised: many segments meet a disc
+
+
+def test_disc_top_of_a_segment_with_a_nan_end_meets_nothing():
+    discs = np.array([[0.0, 0.0, 1.0, 5.0], [20.0, 0.0, 1.0, 7.0]])
+    airspace = Airspace(np.array([-50.0, 50.0, -50.0, 50.0]), np.zeros((0, 4)), np.zeros(0), discs)
+    assert airspace.disc_top(np.array([-5.0, 0.0]), np.array([25.0, 0.0]), 0.5) == 7.0
+    for end in ([math.nan, 0.0], [math.inf, 0.0]):
+        assert airspace.disc_top(np.array([-5.0, 0.0]), np.array(end), 0.5) == -math.inf  # the array formula's answer

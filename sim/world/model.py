@@ -106,7 +106,10 @@ class _StepBuffers:
         d, b = world.data, world.uav_body
         self.qpos = d.qpos  # (nq,) world position first
         self.qvel = d.qvel  # (nv,) world linear velocity first
-        self.bad_qacc = d.warning[mujoco.mjtWarning.mjWARN_BADQACC]  # a live view: .number counts the warnings
+        # live views of the warnings on which MuJoCo resets MjData (state and clock) and steps on: .number counts them
+        W = mujoco.mjtWarning
+        self.resets = (("qpos", d.warning[W.mjWARN_BADQPOS]), ("qvel", d.warning[W.mjWARN_BADQVEL]),
+                       ("qacc", d.warning[W.mjWARN_BADQACC]))
         self.subtree_com = d.subtree_com[b]  # (3,) whole vehicle's COM, m
         self.xipos = d.xipos[b]  # (3,) airframe COM, m
         self.xmat = d.xmat[b].reshape(3, 3)  # body-to-world rotation
@@ -448,6 +451,7 @@ class World:
         extra = io.no_force if external_force is None else np.asarray(external_force, float)
         has_extra = external_force is not None
         shaking, mj_step, matmul = vib.active, mujoco.mj_step, np.matmul
+        t_start = d.time
         qvel, com, ipos, neg_drag, xfrc, xmat = io.qvel, io.subtree_com, io.xipos, io.neg_drag, io.xfrc, io.xmat
         for i in range(n):
             _airframe_wrench(qvel, com, ipos, air[i], extra, has_extra, neg_drag, xfrc)
@@ -465,8 +469,10 @@ class World:
                 on_step(d.time)
         if not _all_finite(io.qpos, io.qvel):
             raise SimulationDiverged(f"NaN state at t={d.time:.3f}")
-        if io.bad_qacc.number > 0:
-            raise SimulationDiverged(f"MuJoCo instability (bad qacc) at t={d.time:.3f}")
+        for what, warning in io.resets:
+            if warning.number > 0:  # MuJoCo reset the state and its clock: the time is the steps' end on the run's
+                raise SimulationDiverged(f"MuJoCo instability (bad {what}; MuJoCo reset the state) by "
+                                         f"t={t_start + n * self.dt:.3f}")
         if io.qpos[2] < 0.15:
             raise SimulationDiverged(f"crash into the ground at t={d.time:.3f}")
 

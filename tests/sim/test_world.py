@@ -7,7 +7,7 @@ import pytest
 from scenes.loader import load_scene
 from sim.sensors.camera import CameraRenderer, Intrinsics, project
 from sim.sensors.truth import GroundTruth
-from sim.world import World
+from sim.world import SimulationDiverged, World
 
 
 @pytest.fixture(scope="module")
@@ -85,6 +85,17 @@ def _reference_step(world, n, external_force, cams):
         d.xfrc_applied[b, 3:6] = torque
         mujoco.mj_step(world.model, d)
         cams.append(d.cam_xmat[world.camera_id].reshape(3, 3).copy())
+
+
+@pytest.mark.parametrize("what", ["qvel", "qpos"])
+def test_a_state_mujoco_resets_ends_the_flight_at_the_steps_end(small_scene, what):
+    world = World(small_scene)
+    world.step(12)
+    t_start = world.data.time
+    getattr(world.data, what)[:] = 1e12  # MuJoCo warns, resets MjData (state and clock to 0) and steps on
+    with pytest.raises(SimulationDiverged, match=rf"bad {what}; MuJoCo reset the state\) by t={t_start + 10 * world.dt:.3f}$"):
+        world.step(10)
+    assert world.data.time < t_start  # the reset it would otherwise have flown on from
 
 
 def test_step_is_bit_identical_to_the_array_formulas():

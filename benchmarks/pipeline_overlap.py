@@ -33,7 +33,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 import sim  # noqa: E402,F401  (sets MUJOCO_GL before mujoco loads)
-from sim.loop.tracker_process import InlineTracker, TrackerProcess, warm_up_tracker  # noqa: E402
+from sim.loop.seam import InlineTracker  # noqa: E402
+from sim.loop.tracker_process import TrackerProcess  # noqa: E402
+from sim.loop.warm_up import warm_up_tracker  # noqa: E402
 
 # MuJoCo and the world are imported in main(): the spawned child imports this file as its __main__ and
 # needs none of them.

@@ -33,7 +33,8 @@ from ..loop.frame_row import row_values
 from ..loop.onboard import OnboardTimeline
 from ..loop.oracle import Oracle
 from ..loop.runner import frame_row, platform_of
-from ..loop.tracker_process import InlineTracker, TrackerProcess, TrackerProcessConfig
+from ..loop.seam import InlineTracker, open_seam
+from ..loop.tracker_process import TrackerProcess, TrackerProcessConfig
 from ..seeds import MAX_SEED
 from ..sensors.camera import Intrinsics, check_gl, intrinsics_of
 from ..sensors.capture import Capture
@@ -64,20 +65,17 @@ def build_tracker(spec: str | None, cn_table="auto", frame_shape: tuple[int, ...
         return None
     if spec == "oracle":
         return Oracle()
-    from tracker.specs import build, classify, is_isolated
+    from tracker.specs import classify, is_isolated
 
-    source = classify(spec)
-    if is_isolated(source):
-        if frame_shape is None:
-            raise ValueError(f"tracker {spec!r} runs in a process of its own, which needs the frame shape")
-        process = TrackerProcess(spec, frame_shape, replace(config, synchronous=True), cn_table=cn_table)
-        try:
-            process.wait_ready()
-        except BaseException:
-            process.close()
-            raise
-        return process
-    return InlineTracker(build(source, cn_table=cn_table), spec=spec)
+    if frame_shape is None and is_isolated(classify(spec)):
+        raise ValueError(f"tracker {spec!r} runs in a process of its own, which needs the frame shape")
+    seam = open_seam(spec, frame_shape, pipelined=False, config=config, cn_table=cn_table)
+    try:
+        seam.wait_ready()
+    except BaseException:
+        seam.close()
+        raise
+    return seam
 
 
 def _checked_action(action) -> np.ndarray:

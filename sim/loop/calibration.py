@@ -19,9 +19,7 @@ import statistics
 
 from scenes.config import SceneConfig
 from tracker.errors import TrackerInputError
-from tracker.specs import build as build_tracker
 from tracker.specs import classify as classify_tracker
-from tracker.specs import is_isolated
 
 from ..sensors.camera import check_gl, intrinsics_of
 from ..sensors.capture import Capture
@@ -29,7 +27,7 @@ from ..sensors.truth import GroundTruth
 from ..world import World
 from .frame_interval import vehicle_state
 from .oracle import Oracle
-from .tracker_process import InlineTracker, SeamError, TrackerProcess, TrackerProcessConfig, tracker_failure
+from .seam import SeamError, open_seam, tracker_failure
 
 
 def calibrate_cost_ms(cfg: SceneConfig, tracker: str, cn_table="auto") -> float:
@@ -54,7 +52,7 @@ def calibrate_cost_ms(cfg: SceneConfig, tracker: str, cn_table="auto") -> float:
     TrackerFailed
         The tracker's own failure on a calibration frame (an exception, a
         malformed result, a dead or silent process), named as a run names it
-        (:func:`~sim.loop.tracker_process.tracker_failure`).
+        (:func:`~sim.loop.seam.tracker_failure`).
     """
     o = cfg.onboard
     source = classify_tracker(tracker, allow_oracle=True)  # a user's module is imported in its own process only
@@ -72,13 +70,10 @@ def calibrate_cost_ms(cfg: SceneConfig, tracker: str, cn_table="auto") -> float:
         oracle = source.kind == "oracle"
         if oracle:
             seam = Oracle()
-        elif is_isolated(source):
-            seam = TrackerProcess(tracker, (K.height, K.width, 3), TrackerProcessConfig(synchronous=True),
-                                  cn_table=cn_table)
+        else:
+            seam = open_seam(tracker, (K.height, K.width, 3), pipelined=False, cn_table=cn_table)
             parts.append(seam)
             seam.wait_ready()
-        else:
-            seam = InlineTracker(build_tracker(source, cn_table=cn_table), spec=tracker)
         if not parts or parts[-1] is not seam:
             parts.append(seam)
         times: list[float] = []

@@ -4,7 +4,7 @@ The oracle is the loop's own, internal path to the truth. It is not a
 tracker object and cannot be built from a spec: the runner builds it when
 asked for ``"oracle"`` and hands it the truth box of each frame with that
 frame. Trackers built from specs sit behind
-:class:`sim.loop.tracker_process.InlineTracker` (built-ins only) or
+:class:`sim.loop.seam.InlineTracker` (built-ins only) or
 :class:`~sim.loop.tracker_process.TrackerProcess`, whose ``submit`` takes no
 truth at all. A user's tracker (an entry point or a module spec) always runs
 in a ``TrackerProcess``, a process of its own that gets only frames and the

@@ -7,7 +7,7 @@ import math
 import os
 import platform
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
@@ -17,9 +17,7 @@ from controllers.chase import standoff_error
 from controllers.flight_stack import FlightStack, Measurement, Platform, VehicleState
 from scenes.config import SceneConfig
 from tracker.errors import TrackerFailed
-from tracker.specs import build as build_tracker
 from tracker.specs import classify as classify_tracker
-from tracker.specs import is_isolated
 
 from ..sensors.camera import check_gl, intrinsics_of
 from ..sensors.capture import Capture
@@ -34,7 +32,8 @@ from .latency import LatencyQueue
 from .onboard import OnboardTimeline
 from .oracle import Oracle
 from .record import RecordWriteError, RunRecord
-from .tracker_process import InlineTracker, SeamError, TrackerProcess, TrackerProcessConfig, tracker_failure
+from .seam import InlineTracker, SeamError, open_seam, tracker_failure
+from .tracker_process import TrackerProcess, TrackerProcessConfig
 
 _MUJOCO_TO_RDF = np.diag([1.0, -1.0, -1.0])  # MuJoCo camera axes (x right, y up, z back) -> FrameRow's (x right, y down, z fwd)
 
@@ -159,18 +158,19 @@ class ClosedLoop:
         pipelined = (options.tracker_process and source.kind != "oracle" and cfg.onboard.timing == "fixed"
                      and cfg.latency_control_steps >= r.control_hz // r.camera_hz)
         # A user's tracker never runs here: without pipelining its process is synchronous (the loop waits while it
-        # tracks, so a worker filling a core never has two busy processes). The child warms up while the world builds.
-        process = TrackerProcess(options.tracker, (cfg.camera.height, cfg.camera.width, 3),
-                                 replace(options.tracker_config, synchronous=not pipelined),
-                                 cn_table=options.cn_table) if pipelined or is_isolated(source) else None
+        # tracks, so a worker filling a core never has two busy processes). A child warms up while the world builds.
+        seam = None if source.kind == "oracle" else open_seam(
+            options.tracker, (cfg.camera.height, cfg.camera.width, 3), pipelined=pipelined,
+            config=options.tracker_config, cn_table=options.cn_table)
         try:
-            self._build(cfg, options, process, source)
+            self._build(cfg, options, seam, source)
         except BaseException:
-            if process is not None:
-                process.close()
+            if seam is not None:
+                seam.close()
             raise
 
-    def _build(self, cfg: SceneConfig, options: RunOptions, process: TrackerProcess | None, source) -> None:
+    def _build(self, cfg: SceneConfig, options: RunOptions, seam: InlineTracker | TrackerProcess | None,
+               source) -> None:
         self.world = w = World(cfg)
         w.record_camera = False  # the jitter meter and the capture read the camera at each physics step instead
         self.K = intrinsics_of(cfg)
@@ -180,13 +180,11 @@ class ClosedLoop:
                                  visibility=cfg.truth.visibility)
         # the ground truth reaches the oracle alone: no tracker seam takes it
         self.oracle = Oracle() if source.kind == "oracle" else None
-        if process is not None:
-            process.wait_ready()  # a tracker that cannot be built fails here, before the run
-            self.tracking = process
-        elif self.oracle is not None:
-            self.tracking = self.oracle
+        if seam is not None:
+            seam.wait_ready()  # a tracker process that cannot build its tracker fails here, before the run
+            self.tracking = seam
         else:
-            self.tracking = InlineTracker(build_tracker(source, cn_table=options.cn_table), spec=options.tracker)
+            self.tracking = self.oracle
         self.tracker = self.tracking  # name, deterministic, features and diagnostics, wherever it runs
         self.stack = FlightStack(cfg.flight, platform_of(w, self.K), airspace_of_town(w.town), cfg.target.kind,
                                  confidence_is_evidence=self.tracking.confidence_is_evidence)

@@ -1,54 +1,30 @@
-"""The tracker seam of the loop: track in-process, or in a child process of its own.
+"""A tracker in a child process of its own: the process seam of :mod:`sim.loop.seam`.
 
-Both implementations take frames through ``submit`` and hand results back
-through ``collect`` in submission order, so the loop runs one code path and
-only chooses which object it builds (:func:`open_seam`):
-
-- :class:`InlineTracker` runs a built-in tracker at ``submit`` in this
-  process (built-ins may, for speed: they are this project's code);
-- :class:`TrackerProcess` copies the frame into a shared-memory ring slot and
-  lets a child process (started with ``spawn``; MuJoCo/EGL state must never be
-  forked) run a tracker built there from its spec (:mod:`tracker.specs`: a
-  built-in name, an entry point or ``module:attr``). Pipelined, the child
-  tracks while this process renders the next frame; synchronous
-  (``TrackerProcessConfig.synchronous``), ``submit`` waits for the answer, for
-  callers whose processes fill every core already. Results come back through
-  a pipe: the same floats, bit for bit, as the in-process tracker gives on the
-  same frames.
-
-A user's tracker (an entry point or a module spec) always runs in a
-:class:`TrackerProcess`, in every command (:func:`open_seam`,
-:class:`ProcessTracker`): none of its code, not even its module's import,
-runs in the process that holds the ground truth. Only frames, the first box
-(and the ``diagnostics`` flag) cross to it; only plain data comes back (a
-restricted unpickler accepts nothing but ``TrackResult``, numpy arrays and
-builtin values, so an answer cannot run code here). That process keeps the
-user's rights: it can still read files on disk (the annotations among them)
-and ``/proc``, as ``docs/notes/plugins.md`` sets out.
-
-Both seams also turn each result's score into the flight stack's 0-1
-confidence where the tracker object lives (:func:`with_confidence`), so the
-result reaches the loop with ``TrackResult.confidence`` filled in, and both
-expose the tracker's ``confidence_is_evidence`` (:mod:`tracker.confidence`).
-Both refuse a result that is not a ``TrackResult`` of 4 numbers and a score
-(:func:`tracker.result.checked_result`) as a ``MalformedResult``.
+:class:`TrackerProcess` copies each frame into a shared-memory ring slot and
+lets a child process (started with ``spawn``; MuJoCo/EGL state must never be
+forked) run a tracker built there from its spec (:mod:`tracker.specs`: a
+built-in name, an entry point or ``module:attr``). Pipelined, the child
+tracks while this process renders the next frame; synchronous
+(``TrackerProcessConfig.synchronous``), ``submit`` waits for the answer, for
+callers whose processes fill every core already. Results come back through
+a pipe: the same floats, bit for bit, as the in-process tracker gives on the
+same frames. A restricted unpickler accepts nothing but ``TrackResult``,
+numpy arrays and builtin values, so an answer cannot run code here.
+:class:`ProcessTracker` puts one behind the plain tracker protocol (for the
+offline benchmark and ``check-tracker``), and :func:`probe_tracker` /
+:func:`check_spec` resolve a user's spec in a spawned process, never here.
 
 Errors keep their type across the boundary: a ``TrackerInputError`` raised in
 the child is raised by ``collect`` as a ``TrackerInputError`` with the same
-message (the child's traceback chained as the cause). Tracker errors of both
-implementations surface at the ``collect`` of the frame that caused them,
-never at ``submit``. A child that dies, or gives no answer within its time-out
-(``initialize`` 60 s, ``update`` 10 s by default), gives a
-:class:`tracker.errors.TrackerFailed` that names the tracker; a misuse of the
-seam itself is a :class:`SeamError`. While a wait is on, a SIGINT or SIGTERM
+message (the child's traceback chained as the cause). A child that dies, or
+gives no answer within its time-out (``initialize`` 60 s, ``update`` 10 s by
+default), gives a :class:`tracker.errors.TrackerFailed` that names the
+tracker. While a wait is on, a SIGINT or SIGTERM
 (:func:`sim.signals.stop_requested`) gives the child :data:`STOP_WAIT_S` to
 answer, then ends it and raises ``KeyboardInterrupt``. ``close()`` (also run by
 the context manager, by garbage collection and at interpreter exit) always
 ends the child and unlinks the shared memory, and a child whose parent is
 killed dies with it (:func:`sim.lifecycle.die_with_parent`).
-
-Neither seam takes the ground truth: ``submit`` has no truth argument. The
-ground-truth oracle is a separate, internal seam (:class:`sim.loop.oracle.Oracle`).
 """
 
 from __future__ import annotations
@@ -83,16 +59,15 @@ from tracker.errors import TrackerFailed, TrackerInputError
 from tracker.frames import FrameGuard
 from tracker.result import TrackResult, checked_result
 
+from .seam import SeamError, track_one
+from .warm_up import warm_up_tracker
+
 # Thread pools a child must not start: the loop's own process needs the other core.
 SINGLE_THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1",
                      "NUMBA_NUM_THREADS": "1", "VECLIB_MAXIMUM_THREADS": "1"}
 SHM_PREFIX = "uavtrack"  # shared-memory names: <prefix>-<pid>-<token>-<slot> (in /dev/shm; short for macOS' 31 chars)
 STOP_WAIT_S = 1.0  # after a stop signal, how long a wait still gives the child to answer before ending it, s
 POLL_S = 0.2  # longest sleep between checks for a stop signal while waiting for the child, s
-
-
-class SeamError(RuntimeError):
-    """The seam itself was misused (collect with nothing submitted, a full ring, a closed seam): the caller's bug."""
 
 
 def pipeline_depth(latency_s: float, camera_hz: int, control_hz: int) -> int:
@@ -142,208 +117,6 @@ class TrackerProcessConfig:
         for name in ("startup_timeout_s", "init_timeout_s", "update_timeout_s", "close_timeout_s"):
             if not getattr(self, name) > 0:
                 raise ValueError(f"{name} must be > 0, got {getattr(self, name)!r}")
-
-
-def with_confidence(tracker, result: TrackResult) -> TrackResult:
-    """``result`` with ``confidence`` set from its score by ``tracker``'s own mapping (:func:`confidence_of`)."""
-    return dataclasses.replace(result, confidence=confidence_of(tracker, result.score))
-
-
-def track_one(tracker, frame: np.ndarray, init_box=None) -> TrackResult:
-    """One call of ``tracker`` (``initialize`` when ``init_box`` is given, else ``update``), checked, with its confidence.
-
-    Raises
-    ------
-    MalformedResult
-        The call returned something that is not a usable ``TrackResult``.
-    Exception
-        Whatever the tracker's ``initialize``, ``update`` or ``confidence`` raised.
-    """
-    if init_box is not None:
-        return with_confidence(tracker, checked_result(tracker.initialize(frame, init_box), "initialize"))
-    return with_confidence(tracker, checked_result(tracker.update(frame), "update"))
-
-
-# ---------------------------------------------------------------------------------------------- in-process
-
-
-class InlineTracker:
-    """The seam around a tracker object that runs in this process.
-
-    The tracker runs inside :meth:`submit`, so the frame buffer may be reused
-    as soon as ``submit`` returns (the same contract as
-    :class:`TrackerProcess`). Its result, or the exception it raised, waits for
-    the matching :meth:`collect`.
-
-    Parameters
-    ----------
-    tracker : object
-        A :class:`tracker.protocol.Tracker`: ``initialize(frame, box) -> TrackResult``
-        and ``update(frame) -> TrackResult``.
-    spec : str, optional
-        The spec it was built from (its name when the tracker has none).
-    """
-
-    def __init__(self, tracker, spec: str | None = None) -> None:
-        self.tracker = tracker
-        self._spec = spec
-        self._done: deque[tuple[int, TrackResult | None, float, BaseException | None]] = deque()
-        self._closed = False
-
-    @classmethod
-    def create(cls, spec: str, **tracker_kwargs) -> "InlineTracker":
-        """Build tracker ``spec`` with :func:`tracker.specs.build` (same kwargs)."""
-        from tracker.specs import build as build_tracker
-
-        return cls(build_tracker(spec, **tracker_kwargs), spec=spec)
-
-    @property
-    def name(self) -> str:
-        """The tracker's ``name``, else the spec it was built from."""
-        return str(getattr(self.tracker, "name", None) or self._spec or type(self.tracker).__name__)
-
-    @property
-    def deterministic(self) -> bool:
-        return getattr(self.tracker, "deterministic", True)
-
-    @property
-    def features(self) -> list[str]:
-        return list(getattr(self.tracker, "features", []))
-
-    @property
-    def confidence_is_evidence(self) -> bool:
-        return confidence_is_evidence(self.tracker)
-
-    @property
-    def diagnostics(self) -> bool:
-        return bool(getattr(self.tracker, "diagnostics", False))
-
-    @diagnostics.setter
-    def diagnostics(self, on: bool) -> None:
-        if hasattr(self.tracker, "diagnostics"):
-            self.tracker.diagnostics = bool(on)
-
-    @property
-    def pending(self) -> int:
-        """Frames submitted and not yet collected."""
-        return len(self._done)
-
-    def submit(self, k: int, frame: np.ndarray, init_box=None) -> None:
-        """Track frame ``k`` now (``initialize`` when ``init_box`` is given, else ``update``).
-
-        Parameters
-        ----------
-        k : int
-            Frame index, for messages.
-        frame : ndarray, (H, W, 3) or (H, W) uint8
-        init_box : sequence of 4 float, optional
-            (x, y, w, h), 1-based px: (re)initialize on this frame.
-        """
-        if self._closed:
-            raise SeamError(f"tracker {self.name!r} is closed")
-        view = frame.view()
-        view.flags.writeable = False  # the buffer is the log's and the next frame's: a tracker only reads it
-        t0 = time.perf_counter()
-        try:
-            result = track_one(self.tracker, view, init_box)
-        except Exception as exc:  # noqa: BLE001 - raised at the matching collect, like the child's
-            self._done.append((k, None, time.perf_counter() - t0, exc))
-            return
-        self._done.append((k, result, time.perf_counter() - t0, None))
-
-    def collect(self, timeout_s: float | None = None) -> tuple[TrackResult, float]:
-        """The oldest submitted frame's result and the tracker's compute time, s.
-
-        ``timeout_s`` is accepted for symmetry with :meth:`TrackerProcess.collect`;
-        the result is always ready here.
-
-        Raises
-        ------
-        Exception
-            Whatever the tracker raised on that frame (``MalformedResult`` for a result that is not one).
-        SeamError
-            If nothing was submitted.
-        """
-        if not self._done:
-            raise SeamError(f"collect() on tracker {self.name!r} with no frame submitted")
-        _, result, seconds, exc = self._done.popleft()
-        if exc is not None:
-            raise exc
-        return result, seconds
-
-    def close(self) -> None:
-        self._done.clear()
-        self._closed = True
-
-    def __enter__(self) -> "InlineTracker":
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
-
-
-# ---------------------------------------------------------------------------------------------- warm-up
-
-
-def warm_up_frames(frame_shape: tuple[int, ...], n_frames: int = 3):
-    """A short synthetic sequence: a textured square moving 2 px per frame over a checkerboard.
-
-    Returns
-    -------
-    frames : list of ndarray, ``frame_shape`` uint8
-    box : tuple of float
-        (x, y, w, h) of the square in the first frame, 1-based px.
-    """
-    h, w = frame_shape[:2]
-    yy, xx = np.indices((h, w))
-    background = (((yy // 8 + xx // 8) % 2) * 120 + 40).astype(np.uint8)
-    side = max(min(h, w) // 6, 8)
-    target = ((np.add.outer(np.arange(side), np.arange(side)) * 7) % 200 + 30).astype(np.uint8)
-    frames = []
-    for k in range(n_frames):
-        img = background.copy()
-        y0, x0 = h // 2 - side // 2 + k, w // 2 - side // 2 + 2 * k
-        img[y0:y0 + side, x0:x0 + side] = target
-        if len(frame_shape) == 3:
-            channels = np.stack([img, np.roll(img, 3, axis=1), 255 - img], axis=-1)  # colour, so CN runs too
-            img = np.ascontiguousarray(channels[..., :frame_shape[2]])
-        frames.append(img)
-    x0, y0 = w // 2 - side // 2, h // 2 - side // 2
-    return frames, (x0 + 1.0, y0 + 1.0, float(side), float(side))
-
-
-def warm_up_tracker(spec: str, frame_shape: tuple[int, ...], announce=None, **tracker_kwargs) -> float:
-    """Run a throwaway tracker ``spec`` on :func:`warm_up_frames` so that JIT compilation happens now.
-
-    The tracker that then tracks the real frames is a different instance, so
-    its results do not depend on whether this ran.
-
-    Parameters
-    ----------
-    announce : callable(str), optional
-        Told what comes next ("warm-up build", "warm-up initialize", "warm-up
-        update"), so a parent can time each call.
-
-    Returns
-    -------
-    float
-        Seconds it took.
-    """
-    from tracker.specs import build as build_tracker
-
-    say = announce or (lambda doing: None)
-    t0 = time.perf_counter()
-    say("warm-up build")
-    tracker = build_tracker(spec, **tracker_kwargs)
-    if hasattr(tracker, "diagnostics"):
-        tracker.diagnostics = True  # compile the consistency-map path too
-    frames, box = warm_up_frames(frame_shape)
-    say("warm-up initialize")
-    tracker.initialize(frames[0], box)
-    for frame in frames[1:]:
-        say("warm-up update")
-        tracker.update(frame)
-    return time.perf_counter() - t0
 
 
 # ---------------------------------------------------------------------------------------------- child process
@@ -1004,43 +777,7 @@ class _InFlight:
     failure: TrackerFailed | None = None  # a synchronous seam's dead or silent child
 
 
-# ---------------------------------------------------------------------------------------------- choosing a seam
-
-
-def open_seam(spec: str, frame_shape: tuple[int, ...], *, pipelined: bool,
-              config: TrackerProcessConfig = TrackerProcessConfig(), **tracker_kwargs):
-    """The seam for tracker ``spec``: a user's tracker always in a process of its own, a built-in as asked.
-
-    Parameters
-    ----------
-    spec : str
-        Tracker spec (not ``"oracle"``, which is the loop's own seam).
-    frame_shape : tuple of int
-        (H, W, 3) or (H, W) of every frame, px.
-    pipelined : bool
-        Track in a child while the caller goes on. False: a built-in runs in
-        this process (:class:`InlineTracker`), and a user's tracker runs in a
-        synchronous :class:`TrackerProcess` (the caller waits while it tracks,
-        so the processes never outnumber the cores).
-    config : TrackerProcessConfig
-        Its ``synchronous`` is set from ``pipelined``.
-    **tracker_kwargs
-        ``cn_table``, ``params``: as :func:`tracker.specs.build`.
-
-    Raises
-    ------
-    TrackerSpecError
-        ``spec`` names nothing (:func:`tracker.specs.classify`); a user's
-        module is imported only in its own process.
-    """
-    from tracker.specs import build as build_tracker
-    from tracker.specs import classify, is_isolated
-
-    source = classify(spec)
-    if pipelined or is_isolated(source):
-        return TrackerProcess(spec, frame_shape, dataclasses.replace(config, synchronous=not pipelined),
-                              **tracker_kwargs)
-    return InlineTracker(build_tracker(source, **tracker_kwargs), spec=spec)
+# ---------------------------------------------------------------------------------------------- the tracker protocol, probes
 
 
 class ProcessTracker:
@@ -1235,36 +972,3 @@ def check_spec(spec: str, *, allow_oracle: bool = False):
         except Exception as exc:  # noqa: BLE001 - a plugin's import that raised something else
             raise TrackerSpecError(f"tracker {spec!r}: importing it raised {type(exc).__name__}: {exc}") from None
     return source
-
-
-def tracker_failure(name: str, k: int, exc: BaseException, *, init: bool, t: float | None = None) -> TrackerFailed:
-    """What a tracker's failure on frame ``k`` is called, in one line: the tracker, the frame and the reason.
-
-    Parameters
-    ----------
-    name : str
-        The tracker's spec or name.
-    k : int
-        The frame it failed on.
-    exc : BaseException
-        What its seam raised: the tracker's own exception (same type as in its
-        process), a ``MalformedResult``, or a ``TrackerFailed`` of a dead or
-        silent tracker process.
-    init : bool
-        Whether the frame was an ``initialize``.
-    t : float, optional
-        The frame's time, s, for the message.
-    """
-    if isinstance(exc, TrackerFailed):
-        reason = exc.reason.replace("\n", " ")
-        if exc.frame is not None and exc.tracker == name:
-            return exc
-    elif isinstance(exc, tracker_errors.MalformedResult):
-        reason = str(exc)
-    else:
-        text = str(exc).strip().splitlines()
-        reason = (f"{'initialize' if init else 'update'} raised {type(exc).__name__}"
-                  + (f": {text[0]}" if text and text[0] else ""))
-    when = f" (t = {t:.3f} s)" if t is not None else ""
-    return TrackerFailed(f"tracker {name!r} failed on frame {k}{when}: {reason}", tracker=name, frame=k,
-                         reason=reason)

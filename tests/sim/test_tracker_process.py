@@ -16,8 +16,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sim.loop.tracker_process import (SINGLE_THREAD_ENV, InlineTracker, TrackerProcess, TrackerProcessConfig,
-                                      pipeline_depth, warm_up_frames)
+from sim.loop.seam import InlineTracker
+from sim.loop.tracker_process import SINGLE_THREAD_ENV, TrackerProcess, TrackerProcessConfig, pipeline_depth
+from sim.loop.warm_up import warm_up_frames
 from tests.conftest import shared_path
 from tests.tracker.synthetic import moving_target_sequence
 from tracker.errors import TrackerInputError, TrackerUnavailableError

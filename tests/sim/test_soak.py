@@ -7,7 +7,7 @@ distinct noise images and tracker maps every frame. It runs in a fresh
 interpreter (``tests/sim/soak_child.py``), so rerun loads when the logger
 starts its recording, as in ``uavtrack run``, and the allocator setting
 measured is the one the recording start makes. RSS is sampled every 100
-frames (after a flush) after a 500-frame warm-up and its Theil-Sen slope
+frames (after a flush) after a 1000-frame warm-up and its Theil-Sen slope
 bounded; with glibc's free heap handed back before each sample and the largest single step taken out, the bound is 1.0 MB per 1000 frames, which the old logger's growth
 (issue 14: ~5 kB a frame with the log on) and rerun's default allocator
 setting (~2-2.5 MB per 1000 frames here) both exceed.
@@ -28,7 +28,10 @@ from tests.sim.soak_child import N_FRAMES
 
 pytestmark = pytest.mark.rendering  # the World's textures; no frame is rendered
 
-WARMUP = 500
+# The AV1 path settles over its first ~1000 frames (measured here, 3 runs each: the slope from frame 500 reads
+# 0.82-0.89 MB per 1000 frames, from 1000 0.63-0.65, from 1500 0.43-0.57, and a 6000-frame run from 500 0.60-0.70;
+# the encoder alone is flat, 0.0): a growth that slows is buffers filling, not a leak, so the window starts at 1000.
+WARMUP = 1000
 # 1 kB a frame. Measured here (issue 17, 20+ runs of this driver, free heap handed back before each sample): the
 # steady growth is 0.40-0.53 MB per 1000 frames, but in about one run in three RSS also jumps once by 1.4-2.1 MB
 # at a random frame (an allocator segment, not repeated within the run); a jump mid-window lifts the plain

@@ -61,14 +61,15 @@ class Airspace:
     def __post_init__(self) -> None:
         object.__setattr__(self, "_grids", {})  # margin -> disc_top's lookup grid for it
 
-    def _grid(self, margin_m: float) -> dict[tuple[int, int], list[tuple[float, float, float, float]]]:
+    def _grid(self, margin_m: float) -> tuple[dict[tuple[int, int], list[tuple[float, float, float, float]]],
+                                              tuple[int, int, int, int]]:
         """Per grid cell, the discs whose square of half side radius + ``margin_m`` (a hair more) meets it.
 
-        Each disc is (x, y, (radius + margin) ** 2, top), Python floats of the
-        values the array formula uses, highest top first in every cell.
+        Each disc is (x, y, (radius + margin) ** 2, top) as Python floats,
+        highest top first in every cell; and the occupied cells' index bounds
+        (ix_min, iy_min, ix_max, iy_max).
         """
-        grid = self._grids.get(margin_m)
-        if grid is None:
+        if margin_m not in self._grids:
             grid = {}
             d = np.asarray(self.discs, float).reshape(-1, 4)
             reach = d[:, 2] + margin_m
@@ -81,8 +82,12 @@ class Airspace:
                         grid.setdefault((ix, iy), []).append((x, y, r2, top))
             for cell in grid.values():
                 cell.sort(key=lambda e: -e[3])
-            self._grids[margin_m] = grid
-        return grid
+            cells = np.array(list(grid), np.int64).reshape(-1, 2)
+            # the occupied cells' index bounds: a segment's walk stops there, however far its ends are
+            bounds = (tuple(int(v) for v in (*cells.min(axis=0), *cells.max(axis=0))) if len(cells)
+                      else (0, 0, -1, -1))
+            self._grids[margin_m] = grid, bounds
+        return self._grids[margin_m]
 
     @classmethod
     def open_field(cls, half_extent_m: float) -> "Airspace":
@@ -108,8 +113,11 @@ class Airspace:
         """
         if not len(self.discs):
             return -math.inf
-        grid = self._grid(float(margin_m))
-        # on Python floats: the array formula's operations on each disc near the segment (its grid cells)
+        grid, (ix_min, iy_min, ix_max, iy_max) = self._grid(float(margin_m))
+        # on Python floats, for each disc near the segment (its grid cells): u = (rel . seg) / (seg . seg) clipped
+        # to [0, 1], gap = rel - u seg, and a hit when gap . gap < (radius + margin)^2; each dot product is
+        # x * x' + y * y', two roundings (a BLAS dot may fuse them, so an array formula can differ by an ulp at a
+        # disc's very edge)
         x0, y0 = float(start_xy[0]), float(start_xy[1])
         x1, y1 = float(end_xy[0]), float(end_xy[1])
         sx, sy = x1 - x0, y1 - y0
@@ -125,14 +133,16 @@ class Airspace:
                     best = top
             return best
         # the cells the segment passes through: a disc it meets holds the segment's nearest point in its square
-        for ix in range(math.floor((min(x0, x1) - eps) / g), math.floor((max(x0, x1) + eps) / g) + 1):
+        for ix in range(max(math.floor((min(x0, x1) - eps) / g), ix_min),
+                        min(math.floor((max(x0, x1) + eps) / g), ix_max) + 1):
             if sx != 0.0:  # the part of the segment over this column of cells
                 ta = min(max((ix * g - eps - x0) / sx, 0.0), 1.0)
                 tb = min(max(((ix + 1) * g + eps - x0) / sx, 0.0), 1.0)
                 ya, yb = y0 + ta * sy, y0 + tb * sy
             else:
                 ya, yb = y0, y1
-            for iy in range(math.floor((min(ya, yb) - eps) / g), math.floor((max(ya, yb) + eps) / g) + 1):
+            for iy in range(max(math.floor((min(ya, yb) - eps) / g), iy_min),
+                            min(math.floor((max(ya, yb) + eps) / g), iy_max) + 1):
                 for cx, cy, r2, top in grid.get((ix, iy), ()):
                     if top <= best:
                         break  # highest first: nothing further in this cell can raise the answer

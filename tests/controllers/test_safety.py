@@ -90,10 +90,13 @@ def test_disc_top_with_its_grid_gives_the_exhaustive_answer():
     airspace = Airspace(np.array([-250.0, 250.0, -250.0, 250.0]), np.zeros((0, 4)), np.zeros(0), discs)
 
     def exhaustive(start, end, margin):
+        # every disc, each dot product written out (x x' + y y'): numpy's matmul goes to a BLAS that may fuse the
+        # multiply-add and so differ by an ulp at a disc's very edge
         seg, rel = end - start, discs[:, :2] - start
-        u = np.clip(rel @ seg / (seg @ seg), 0.0, 1.0) if seg @ seg > 0 else np.zeros(len(discs))
+        n2 = seg[0] * seg[0] + seg[1] * seg[1]
+        u = np.clip((rel[:, 0] * seg[0] + rel[:, 1] * seg[1]) / n2, 0.0, 1.0) if n2 > 0 else np.zeros(len(discs))
         gap = rel - u[:, None] * seg
-        hit = np.einsum("ij,ij->i", gap, gap) < (discs[:, 2] + margin) ** 2
+        hit = gap[:, 0] * gap[:, 0] + gap[:, 1] * gap[:, 1] < (discs[:, 2] + margin) ** 2
         return float(discs[hit, 3].max()) if hit.any() else -math.inf
 
     answers = []
@@ -107,6 +110,19 @@ def test_disc_top_with_its_grid_gives_the_exhaustive_answer():
         answers.append(airspace.disc_top(start, end, margin))
         assert answers[-1] == exhaustive(start, end, margin), (start, end, margin)
     assert sum(np.isfinite(answers)) > 300  # the case is exercised: many segments meet a disc
+
+
+def test_disc_top_at_a_discs_very_edge_and_over_a_huge_segment():
+    # a segment whose squared gap to a disc equals its squared radius when each dot product rounds twice (a fused
+    # multiply-add, as a BLAS matmul may use, calls it a hit): a miss, as the strict "<" says; a hair wider, a hit
+    start, end = np.array([7.155158312263055, -18.211407715907658]), np.array([24.754421151345593, -10.78982910379197])
+    edge = [9.62206749468001, -16.64669029929639, 0.4832179872776366, 5.0]
+    for grow, top in ((0.0, -math.inf), (1e-12, 5.0)):
+        discs = np.array([edge, [30.0, 30.0, 1.0, 2.0]]) + [0.0, 0.0, grow, 0.0]
+        airspace = Airspace(np.array([-50.0, 50.0, -50.0, 50.0]), np.zeros((0, 4)), np.zeros(0), discs)
+        assert airspace.disc_top(start, end, 0.0) == top
+    # a segment 2e9 m long: the walk over the grid stops at its occupied cells (instantly)
+    assert airspace.disc_top(np.array([-1e9, 30.0]), np.array([1e9, 30.5]), 0.5) == 2.0
 
 
 def test_disc_top_of_a_segment_with_a_nan_end_meets_nothing():

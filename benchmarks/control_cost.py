@@ -106,9 +106,13 @@ def main() -> int:
     if args.repeats < 1 or args.seconds <= 0:
         print("control_cost: --repeats must be >= 1 and --seconds > 0", file=sys.stderr)
         return 2
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # this checkout's machine reference only
-    from sim.experiments.machine import speed_context
-    print(speed_context(), flush=True)  # before the work: the idle load and the FFT reference
+    # this checkout's machine reference, loaded alone: importing the sim package would set MUJOCO_GL for the workers
+    import importlib.util
+    where = Path(__file__).resolve().parents[1] / "sim" / "experiments" / "machine.py"
+    machine_spec = importlib.util.spec_from_file_location("_machine_reference", where)
+    machine = importlib.util.module_from_spec(machine_spec)
+    machine_spec.loader.exec_module(machine)
+    print(machine.speed_context(), flush=True)  # before the work: the idle load and the FFT reference
     checkouts = checkouts_of(args.ref, "sim/loop/frame_interval.py", "control_cost")
     if checkouts is None:
         return 2

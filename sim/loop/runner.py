@@ -204,10 +204,10 @@ class ClosedLoop:
         n_frames = int(round(duration * r.camera_hz))
         self._unfinished: list[_Exposure] = []  # frames captured whose rows are not recorded yet, oldest first
         tracker_deterministic = getattr(self.tracker, "deterministic", True)
-        self._wall0 = time.perf_counter()  # for a run that fails calibrating; restarted after it
         try:
             self._onboard = self._onboard_timeline()
         except TrackerFailed as exc:  # while its cost was calibrated (a "compute" timeline): ends before frame 0
+            self._wall0 = time.perf_counter()  # the run's own wall time, as for a run that calibrated
             rec = self._open_record(n_frames, tracker_deterministic)
             rec.error = f"TrackerFailed: {exc} (calibrating its onboard cost)"
             self._close()

@@ -12,7 +12,7 @@ def warm_up_frames(frame_shape: tuple[int, ...], n_frames: int = 3):
 
     Returns
     -------
-    frames : list of ndarray, ``frame_shape`` uint8
+    frames : list of ndarray, ``frame_shape`` uint8, read-only
     box : tuple of float
         (x, y, w, h) of the square in the first frame, 1-based px.
     """
@@ -29,6 +29,7 @@ def warm_up_frames(frame_shape: tuple[int, ...], n_frames: int = 3):
         if len(frame_shape) == 3:
             channels = np.stack([img, np.roll(img, 3, axis=1), 255 - img], axis=-1)  # colour, so CN runs too
             img = np.ascontiguousarray(channels[..., :frame_shape[2]])
+        img.flags.writeable = False  # as both seams hand frames over: numba compiles for read-only arrays apart
         frames.append(img)
     x0, y0 = w // 2 - side // 2, h // 2 - side // 2
     return frames, (x0 + 1.0, y0 + 1.0, float(side), float(side))

@@ -32,12 +32,11 @@ pytestmark = pytest.mark.rendering  # the World's textures; no frame is rendered
 # 0.82-0.89 MB per 1000 frames, from 1000 0.63-0.65, from 1500 0.43-0.57, and a 6000-frame run from 500 0.60-0.70;
 # the encoder alone is flat, 0.0): a growth that slows is buffers filling, not a leak, so the window starts at 1000.
 WARMUP = 1000
-# 1 kB a frame. Measured here (issue 17, 20+ runs of this driver, free heap handed back before each sample): the
-# steady growth is 0.40-0.53 MB per 1000 frames, but in about one run in three RSS also jumps once by 1.4-2.1 MB
-# at a random frame (an allocator segment, not repeated within the run); a jump mid-window lifts the plain
-# Theil-Sen slope to 1.1-1.4, which is why the bound had been loosened to 1.5. With the largest single step taken
-# out every run reads 0.40-0.62, and a leak keeps its slope (it grows in every interval): an injected 1.0, 1.5 and
-# 5 kB a frame read 1.51, 2.12 and 5.74.
+# 1 kB a frame. Measured in issue 17 (JPEG frames then, window from frame 500): steady growth 0.40-0.53 MB per
+# 1000 frames, with about one run in three also jumping once by 1.4-2.1 MB at a random frame (an allocator
+# segment); with the largest single step taken out every run read 0.40-0.62, and a leak keeps its slope (it grows
+# in every interval): an injected 1.0, 1.5 and 5 kB a frame read 1.51, 2.12 and 5.74. With AV1 frames and the
+# window from frame 1000 the runs read 0.63-0.65, so a 1 kB a frame leak still reads about 1.6.
 MAX_SLOPE_MB_PER_1000 = 1.0
 
 

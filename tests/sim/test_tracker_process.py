@@ -314,6 +314,7 @@ def test_the_warm_up_sequence_exercises_tracking(shape):
     """The warm-up must reach ``update`` (where most JIT code runs), not fail or lose a static target."""
     frames, box = warm_up_frames(shape)
     assert [f.shape for f in frames] == [shape] * 3 and frames[0].dtype == np.uint8
+    assert not any(f.flags.writeable for f in frames)  # as the seams hand frames: the read-only kernels compile
     tracker = create_tracker("cpcf", cn_table=None)
     tracker.initialize(frames[0], box)
     moved = [tracker.update(f).box for f in frames[1:]]

@@ -68,14 +68,10 @@ def calibrate_cost_ms(cfg: SceneConfig, tracker: str, cn_table="auto") -> float:
                             visibility=cfg.truth.visibility)
         parts.append(truth)
         oracle = source.kind == "oracle"
-        if oracle:
-            seam = Oracle()
-        else:
-            seam = open_seam(tracker, (K.height, K.width, 3), pipelined=False, cn_table=cn_table)
-            parts.append(seam)
-            seam.wait_ready()
-        if not parts or parts[-1] is not seam:
-            parts.append(seam)
+        seam = Oracle() if oracle else open_seam(tracker, (K.height, K.width, 3), pipelined=False, cn_table=cn_table)
+        parts.append(seam)
+        if not oracle:
+            seam.wait_ready()  # a tracker process that cannot build its tracker fails here
         times: list[float] = []
         for k in range(1 + o.calibration_warmup + o.calibration_frames):
             t = k / cfg.rates.camera_hz

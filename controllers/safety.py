@@ -124,14 +124,8 @@ class Airspace:
         n2 = sx * sx + sy * sy
         g, eps = self.GRID_M, 1e-6  # eps: slack on every cell bound, far above their rounding
         best = -math.inf
-        if not math.isfinite(x0 + y0 + x1 + y1):  # no cells to look in: every disc, as the array formula would
-            for cx, cy, r2, top in {e for cell in grid.values() for e in cell}:
-                rx, ry = cx - x0, cy - y0
-                u = min(max((rx * sx + ry * sy) / n2, 0.0), 1.0) if n2 > 0 else 0.0
-                gx, gy = rx - u * sx, ry - u * sy
-                if gx * gx + gy * gy < r2 and top > best:
-                    best = top
-            return best
+        if not all(map(math.isfinite, (x0, y0, x1, y1))):
+            return best  # a NaN or infinite end leaves no finite gap to any disc: the formula meets none
         # the cells the segment passes through: a disc it meets holds the segment's nearest point in its square
         for ix in range(max(math.floor((min(x0, x1) - eps) / g), ix_min),
                         min(math.floor((max(x0, x1) + eps) / g), ix_max) + 1):

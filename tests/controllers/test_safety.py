@@ -131,3 +131,4 @@ def test_disc_top_of_a_segment_with_a_nan_end_meets_nothing():
     assert airspace.disc_top(np.array([-5.0, 0.0]), np.array([25.0, 0.0]), 0.5) == 7.0
     for end in ([math.nan, 0.0], [math.inf, 0.0]):
         assert airspace.disc_top(np.array([-5.0, 0.0]), np.array(end), 0.5) == -math.inf  # the array formula's answer
+    assert airspace.disc_top(np.array([math.inf, 0.0]), np.array([math.inf, 0.0]), 0.5) == -math.inf  # a point at inf

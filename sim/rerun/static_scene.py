@@ -9,6 +9,7 @@ import mujoco
 import numpy as np
 
 from sim.rerun import paths
+from sim.world.spec import merged_mesh_name
 
 if TYPE_CHECKING:
     import rerun as rr
@@ -41,12 +42,6 @@ def _texture(model, tex: int) -> np.ndarray:
     h, w, n = model.tex_height[tex], model.tex_width[tex], model.tex_nchannel[tex]
     img = model.tex_data[model.tex_adr[tex]:model.tex_adr[tex] + h * w * n].reshape(h, w, n)[:, :, :3]
     return cv2.resize(img, (TEXTURE_PX, TEXTURE_PX), interpolation=cv2.INTER_AREA)
-
-
-def _tile_base(name: str) -> str:
-    """The merged mesh a static tile belongs to (``static_ground_12`` -> ``static_ground``); other names as they are."""
-    head, _, tail = name.rpartition("_")
-    return head if name.startswith("static_") and tail.isdigit() and head != "static" else name
 
 
 def _log_mesh(rec: "rr.RecordingStream", model, data, geoms: list[int], name: str) -> None:
@@ -130,7 +125,7 @@ def log_static_geometry(rec: "rr.RecordingStream", model, data, skip_root: int) 
     meshes: dict[str, list[int]] = {}  # World v2 merges the town into one mesh per material, cut into tiles
     for g in np.flatnonzero(static & (model.geom_type == kinds.mjGEOM_MESH)):
         name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, int(g)) or f"mesh{g}"
-        meshes.setdefault(_tile_base(name), []).append(int(g))
+        meshes.setdefault(merged_mesh_name(name), []).append(int(g))
     for name, geoms in meshes.items():
         _log_mesh(rec, model, data, geoms, name)
     cyl = np.concatenate([groups[kinds.mjGEOM_CYLINDER], groups[kinds.mjGEOM_CAPSULE]])

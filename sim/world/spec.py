@@ -75,6 +75,18 @@ class Composition:
     static_geoms: list[str] = field(default_factory=list)  # static meshes by material (tiles: static_<material>_<i>)
 
 
+def static_mesh_name(material: str, tile: int | None = None) -> str:
+    """The geom and mesh name of a material's merged town mesh (``static_ground``), or of its tile ``tile``
+    (``static_ground_12``, with ``camera.cull``)."""
+    return f"static_{material}" if tile is None else f"static_{material}_{tile}"
+
+
+def merged_mesh_name(name: str) -> str:
+    """The merged mesh a static tile's name belongs to (:func:`static_mesh_name` undone); other names as they are."""
+    head, _, tail = name.rpartition("_")
+    return head if name.startswith("static_") and tail.isdigit() and head != "static" else name
+
+
 def _add_mesh(spec: mujoco.MjSpec, name: str, mb: MeshBuilder | tuple, normals: np.ndarray | None = None) -> None:
     v, uv, f = mb.arrays() if isinstance(mb, MeshBuilder) else mb
     mesh = spec.add_mesh(name=name, uservert=v.ravel().tolist(), usertexcoord=uv.ravel().tolist(),
@@ -281,7 +293,7 @@ def build(cfg: SceneConfig, town: Town, rng: np.random.Generator, tex_rng: np.ra
             continue
         pieces = split_into_tiles(*mb.arrays()) if cfg.camera.cull else [mb]
         for i, piece in enumerate(pieces):
-            name = f"static_{material}_{i}" if cfg.camera.cull else f"static_{material}"
+            name = static_mesh_name(material, i if cfg.camera.cull else None)
             _add_mesh(spec, name, piece)
             _visual_geom(spec.worldbody, name, name, material, 0)
             comp.static_geoms.append(name)

@@ -141,6 +141,7 @@ def test_the_tiled_town_renders_as_the_merged_one():
     faces = lambda w, names: sum(w.model.mesh_facenum[w.model.geom(n).dataid[0]] for n in names)  # noqa: E731
     assert faces(tiled, tiled.composition.static_geoms) == faces(merged, merged.composition.static_geoms)
     cams = [CameraRenderer.for_world(w, 160, 120) for w in (tiled, merged)]
+    tile_ids = set(tiled.cull_geoms.tolist())
     scores, drawn = [], []
     for t in (2.0, 9.0, 16.0, 23.0):
         pictures = []
@@ -149,7 +150,7 @@ def test_the_tiled_town_renders_as_the_merged_one():
             pictures.append(cam.render(w.data).astype(float))
             scene = cam.renderer.scene
             ids = [scene.geoms[i].objid for i in range(scene.ngeom) if scene.geoms[i].objtype == mujoco.mjtObj.mjOBJ_GEOM]
-            drawn.append({"tiles": sum(i in set(tiled.cull_geoms.tolist()) for i in ids) if w is tiled else 0,
+            drawn.append({"tiles": sum(i in tile_ids for i in ids) if w is tiled else 0,
                           "movers": sum(w.model.geom_bodyid[i] != 0 for i in ids)})
         mse = np.mean((pictures[0] - pictures[1]) ** 2)
         scores.append(np.inf if mse == 0 else 10 * np.log10(255**2 / mse))
